@@ -1,0 +1,445 @@
+"""Scenario suites: safe YAML with line numbers, a pydantic v2 schema, all errors at once.
+
+A suite names the robot, the task (the bottle's goal set), the optimizer, the features, named
+situation splits (a split may derive from another and override parts of it, as Fig. 8 of the
+paper needs), the experiments (which split trains, validates, tests) and the methods.
+Every problem is reported as ``FILE:LINE:COL: message``; nothing runs while any remains.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from harness.errors import SuiteError
+
+MAX_EXPANDED_NODES = 200_000  # an alias-expansion bomb is refused before anything walks it
+MAX_FILE_BYTES = 5_000_000
+
+
+# ---------------------------------------------------------------------------------------------
+# Schema
+# ---------------------------------------------------------------------------------------------
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _range(lo_min: float | None = None):
+    """A closed interval [lo, hi] written as a two-element list."""
+
+    def check(v: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = v
+        if hi < lo:
+            raise ValueError(f"empty range [{lo}, {hi}]: the upper bound is below the lower bound")
+        if lo_min is not None and lo < lo_min:
+            raise ValueError(f"range [{lo}, {hi}] must not go below {lo_min}")
+        return v
+
+    return check
+
+
+class TableSpec(Strict):
+    """The table as a box: full edge lengths and the centre, metres, in the robot's base frame."""
+
+    size: tuple[float, float, float] = (0.8, 1.2, 0.2)
+    position: tuple[float, float, float] = (0.75, 0.0, 0.1)
+
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, v):
+        if min(v) <= 0:
+            raise ValueError("table size must be positive in every axis")
+        return v
+
+
+class StartSpec(Strict):
+    """Start configuration: ``nominal`` (the robot's default when omitted) plus a uniform
+    per-joint perturbation of at most ``perturbation`` radians, clipped to the joint limits."""
+
+    nominal: list[float] | None = None
+    perturbation: float = Field(0.2, ge=0.0, le=3.2)
+
+
+class TargetSpec(Strict):
+    """The bottle: a vertical cylinder standing on the table; its centre's x and y are drawn
+    uniformly from the ranges."""
+
+    x: tuple[float, float] = (0.45, 0.65)
+    y: tuple[float, float] = (-0.2, 0.2)
+    radius: float = Field(0.03, gt=0.0, le=0.1)
+    height: float = Field(0.2, gt=0.0, le=0.5)
+
+    _x = field_validator("x")(_range())
+    _y = field_validator("y")(_range())
+
+
+class ClutterSpec(Strict):
+    """Clutter around the target: ``count`` objects (uniform integer in the range) of the given
+    ``types``, footprint edge/diameter in ``size``, height in ``height``, centres at a horizontal
+    distance ``distance`` from the target's axis, at least ``min_clearance`` from the target and
+    from each other, and inside the table top."""
+
+    count: tuple[int, int] = (2, 4)
+    types: list[Literal["box", "cylinder"]] = Field(default_factory=lambda: ["box", "cylinder"], min_length=1)
+    size: tuple[float, float] = (0.04, 0.12)
+    height: tuple[float, float] = (0.1, 0.35)
+    distance: tuple[float, float] = (0.1, 0.3)
+    min_clearance: float = Field(0.03, ge=0.0)
+
+    _count = field_validator("count")(_range(lo_min=0))
+    _size = field_validator("size")(_range(lo_min=1e-3))
+    _height = field_validator("height")(_range(lo_min=1e-3))
+    _distance = field_validator("distance")(_range(lo_min=0.0))
+
+
+class SplitSpec(Strict):
+    """A named family of situations, sampled deterministically from ``seed``.
+
+    ``derive_from`` names another split whose fields this one inherits; the fields given here
+    override the parent's (deep-merged), so a chain of splits can move further and further away.
+    """
+
+    count: int = Field(ge=1, le=100_000)
+    seed: int = Field(ge=0)
+    derive_from: str | None = None
+    table: TableSpec = TableSpec()
+    start: StartSpec = StartSpec()
+    target: TargetSpec = TargetSpec()
+    clutter: ClutterSpec = ClutterSpec()
+
+
+class GoalSetSpec(Strict):
+    """Discretisation of the Workspace Goal Region of a side grasp (yaw about the bottle axis)."""
+
+    yaw_samples: int = Field(16, ge=1, le=64)
+    grasp_height: float = Field(0.0, description="grasp point height above the bottle's centre, m")
+    ik_restarts: int = Field(6, ge=1, le=64)
+
+
+class TaskSpec(Strict):
+    target: Literal["bottle"] = "bottle"
+    goal_set: GoalSetSpec = GoalSetSpec()
+
+
+class PluginRef(Strict):
+    plugin: str
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class FeaturesSpec(Strict):
+    plugins: list[PluginRef] = Field(default_factory=lambda: [PluginRef(plugin="minimal")], min_length=1)
+    columns: list[str] | None = Field(None, description="columns the learners use; all when omitted")
+    domain_adaptation: bool = True
+
+
+class MethodSpec(Strict):
+    """A learner (with its variants) or a baseline (no variants)."""
+
+    learner: str
+    variants: list[Literal["vanilla", "data_efficient"]] | None = None
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class ExperimentSpec(Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    train: str
+    validation: str | None = None
+    test: str
+    methods: list[MethodSpec] | None = Field(None, description="overrides the suite's methods")
+    columns: list[str] | None = Field(None, description="feature columns for this experiment")
+    goal_counts: list[int] | None = Field(None, description="Fig. 9 right: goals considered")
+    similarity: float | None = Field(None, description="Fig. 8: how different train is from test (x axis)")
+
+
+class ExecutionSpec(Strict):
+    timeout_s: float = Field(120.0, gt=0.0, description="per optimizer run")
+    retries: int = Field(1, ge=0, le=5, description="retries of a run whose worker died")
+
+
+class ReportSpec(Strict):
+    bootstrap: int = Field(1000, ge=0, le=100_000)
+    seed: int = Field(0, ge=0)
+    figures: bool = True
+    polar_situation: int = Field(0, ge=0, description="test situation index of the Fig. 4 polar plot")
+    render: bool = True
+
+
+class Suite(Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    robot: str = "panda"
+    task: TaskSpec = TaskSpec()
+    optimizer: PluginRef = PluginRef(plugin="goalset_chomp")
+    features: FeaturesSpec = FeaturesSpec()
+    splits: dict[str, SplitSpec] = Field(min_length=1)
+    experiments: list[ExperimentSpec] = Field(min_length=1)
+    methods: list[MethodSpec] = Field(default_factory=list)
+    execution: ExecutionSpec = ExecutionSpec()
+    report: ReportSpec = ReportSpec()
+
+    @model_validator(mode="after")
+    def _experiments_have_methods(self):
+        for exp in self.experiments:
+            if not (exp.methods or self.methods):
+                raise ValueError(f"experiment {exp.name!r} has no methods and the suite lists none")
+        return self
+
+    def methods_of(self, experiment: ExperimentSpec) -> list[MethodSpec]:
+        return list(experiment.methods or self.methods)
+
+    def used_splits(self) -> list[str]:
+        names: list[str] = []
+        for exp in self.experiments:
+            for s in (exp.train, exp.validation, exp.test):
+                if s is not None and s not in names:
+                    names.append(s)
+        return names
+
+
+def json_schema() -> dict[str, Any]:
+    """The suite format as JSON Schema (``harness schema``)."""
+    return Suite.model_json_schema()
+
+
+# ---------------------------------------------------------------------------------------------
+# Safe YAML with positions
+# ---------------------------------------------------------------------------------------------
+Path_ = tuple[Any, ...]
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys (every ``!!python/...`` tag is already refused)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict[Any, Any] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first defined on line {seen[key].line + 1})",
+                    key_node.start_mark,
+                )
+            seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+def _expanded_size(node, memo: dict[int, int]) -> int:
+    """Node count after alias expansion, computed on the shared graph (linear time)."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = 1  # cycles (recursive aliases) count once
+    if isinstance(node, yaml.MappingNode):
+        size = 1 + sum(_expanded_size(k, memo) + _expanded_size(v, memo) for k, v in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        size = 1 + sum(_expanded_size(v, memo) for v in node.value)
+    else:
+        size = 1
+    memo[key] = size
+    return size
+
+
+def _positions(node, path: Path_, out: dict[Path_, tuple[int, int]]) -> None:
+    out.setdefault(path, (node.start_mark.line + 1, node.start_mark.column + 1))
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(k)
+            out.setdefault(path + (key, "__key__"), (k.start_mark.line + 1, k.start_mark.column + 1))
+            _positions(v, path + (key,), out)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _positions(v, path + (i,), out)
+
+
+@dataclass
+class LoadedYaml:
+    data: Any
+    positions: dict[Path_, tuple[int, int]]
+    path: str
+
+    def where(self, loc: Path_) -> str:
+        """``FILE:LINE:COL`` of the deepest part of ``loc`` that exists in the file."""
+        loc = tuple(loc)
+        for n in range(len(loc), -1, -1):
+            p = self.positions.get(loc[:n])
+            if p is not None:
+                # an unknown key points at the key itself, not its value
+                kp = self.positions.get(loc[:n] + ("__key__",)) if n == len(loc) else None
+                line, col = kp or p
+                if n < len(loc) and n > 0:
+                    kp2 = self.positions.get(loc[: n] + ("__key__",))
+                    line, col = kp2 or p
+                return f"{self.path}:{line}:{col}"
+        return f"{self.path}:1:1"
+
+
+def load_yaml(path: str | Path) -> LoadedYaml:
+    """Read YAML safely, keeping line numbers; raise :class:`SuiteError` on any problem."""
+    path = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise SuiteError([f"{path}:0:0: cannot read suite: {exc.strerror or exc}"]) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise SuiteError([f"{path}:1:1: suite file is larger than {MAX_FILE_BYTES} bytes"])
+    text = raw.decode("utf-8", errors="replace")
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            raise SuiteError([f"{path}:1:1: the suite file is empty"])
+        size = _expanded_size(node, {})
+        if size > MAX_EXPANDED_NODES:
+            raise SuiteError(
+                [f"{path}:1:1: YAML expands to more than {MAX_EXPANDED_NODES} nodes through aliases; refused"]
+            )
+        data = loader.construct_document(node)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else f"{path}:1:1"
+        msg = " ".join(str(x) for x in (exc.context, exc.problem) if x)
+        raise SuiteError([f"{where}: {msg}"]) from None
+    except yaml.YAMLError as exc:
+        raise SuiteError([f"{path}:1:1: {exc}"]) from None
+    finally:
+        loader.dispose()
+    positions: dict[Path_, tuple[int, int]] = {}
+    _positions(node, (), positions)
+    return LoadedYaml(data, positions, path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Derived splits and validation
+# ---------------------------------------------------------------------------------------------
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _resolve_splits(doc: LoadedYaml, problems: list[str]) -> dict[str, Any]:
+    """Deep-merge every split with the chain of splits it derives from (raw dicts)."""
+    splits = doc.data.get("splits") if isinstance(doc.data, dict) else None
+    if not isinstance(splits, dict):
+        return {}
+    resolved: dict[str, Any] = {}
+
+    def resolve(name: str, chain: tuple[str, ...]) -> Any:
+        if name in resolved:
+            return resolved[name]
+        raw = splits[name]
+        if not isinstance(raw, dict):
+            return raw
+        parent = raw.get("derive_from")
+        if parent is None:
+            resolved[name] = raw
+            return raw
+        if parent not in splits:
+            problems.append(
+                f"{doc.where(('splits', name, 'derive_from'))}: split {name!r} derives from "
+                f"{parent!r}, which is not a split of this suite (splits: {', '.join(splits)})"
+            )
+            resolved[name] = raw
+            return raw
+        if parent in chain + (name,):
+            problems.append(
+                f"{doc.where(('splits', name, 'derive_from'))}: split {name!r} derives from itself "
+                f"through {' -> '.join(chain + (name, parent))}"
+            )
+            resolved[name] = raw
+            return raw
+        base = resolve(parent, chain + (name,))
+        merged = _deep_merge(base, raw) if isinstance(base, dict) else raw
+        resolved[name] = merged
+        return merged
+
+    for name in splits:
+        resolve(name, ())
+    return resolved
+
+
+def _format_loc(loc: tuple) -> str:
+    return ".".join(str(x) for x in loc) or "(top level)"
+
+
+def parse_suite(doc: LoadedYaml, plugins=None) -> Suite:
+    """Validate a loaded document; collect every problem, then raise them together."""
+    problems: list[str] = []
+    if not isinstance(doc.data, dict):
+        raise SuiteError([f"{doc.path}:1:1: a suite is a mapping (name:, splits:, experiments:, ...)"])
+    data = dict(doc.data)
+    merged = _resolve_splits(doc, problems)
+    if merged:
+        data["splits"] = merged
+    suite: Suite | None = None
+    try:
+        suite = Suite.model_validate(data)
+    except ValidationError as exc:
+        for err in exc.errors():
+            loc = tuple(err["loc"])
+            # pydantic appends validator names (e.g. "function-after[...]") to locations
+            loc = tuple(x for x in loc if not (isinstance(x, str) and "[" in x))
+            msg = err["msg"]
+            if err["type"] == "extra_forbidden":
+                msg = f"unknown key {loc[-1]!r}"
+            problems.append(f"{doc.where(loc)}: {_format_loc(loc)}: {msg}")
+    if suite is not None:
+        problems.extend(_cross_check(suite, doc, plugins))
+    if problems:
+        raise SuiteError(sorted(set(problems), key=_sort_key))
+    assert suite is not None
+    return suite
+
+
+def _sort_key(problem: str) -> tuple:
+    parts = problem.split(":")
+    try:
+        return (int(parts[1]), int(parts[2]), problem)
+    except (IndexError, ValueError):
+        return (0, 0, problem)
+
+
+def _cross_check(suite: Suite, doc: LoadedYaml, plugins) -> list[str]:
+    problems: list[str] = []
+    for i, exp in enumerate(suite.experiments):
+        for role in ("train", "validation", "test"):
+            name = getattr(exp, role)
+            if name is not None and name not in suite.splits:
+                problems.append(
+                    f"{doc.where(('experiments', i, role))}: experiment {exp.name!r} uses split {name!r} "
+                    f"as {role}, but the suite has no such split (splits: {', '.join(suite.splits)})"
+                )
+    names = [e.name for e in suite.experiments]
+    for i, name in enumerate(names):
+        if names.index(name) != i:
+            problems.append(f"{doc.where(('experiments', i, 'name'))}: experiment name {name!r} is used twice")
+    if plugins is not None:
+        from harness.plugins import unknown_name_message
+
+        def check(kind: str, name: str, loc: tuple) -> None:
+            if name not in plugins.registry[kind]:
+                problems.append(f"{doc.where(loc)}: {unknown_name_message(kind, name, plugins.names(kind))}")
+
+        check("optimizers", suite.optimizer.plugin, ("optimizer", "plugin"))
+        for i, ref in enumerate(suite.features.plugins):
+            check("features", ref.plugin, ("features", "plugins", i, "plugin"))
+        for i, m in enumerate(suite.methods):
+            check("learners", m.learner, ("methods", i, "learner"))
+        for j, exp in enumerate(suite.experiments):
+            for i, m in enumerate(exp.methods or []):
+                check("learners", m.learner, ("experiments", j, "methods", i, "learner"))
+    return problems
+
+
+def load_suite(path: str | Path, plugins=None) -> Suite:
+    """Load and validate a suite file. ``plugins`` (a PluginManager) also checks plugin names."""
+    return parse_suite(load_yaml(path), plugins)

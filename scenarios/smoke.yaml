@@ -1,0 +1,21 @@
+name: smoke
+description: CI-sized suite, every method, runs in seconds.
+robot: panda
+task:
+  goal_set: {yaw_samples: 12}
+optimizer:
+  plugin: goalset_chomp
+  params: {n_waypoints: 32, max_iterations: 60}
+splits:
+  train: {count: 6, seed: 101}
+  validation: {count: 3, seed: 202}
+  test:
+    count: 4
+    seed: 303
+    target: {x: [0.5, 0.7], y: [-0.25, 0.25]}
+experiments:
+  - {name: main, train: train, validation: validation, test: test}
+methods:
+  - {learner: svm, variants: [vanilla, data_efficient]}
+  - {learner: random}
+  - {learner: oracle}
