@@ -142,8 +142,8 @@ class PluginManager:
 def unknown_name_message(kind: str, name: str, known: list[str]) -> str:
     singular = kind[:-1]
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"unknown {singular} {name!r}{hint} Known {kind}: {', '.join(known) or '(none)'}"
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    return f"unknown {singular} {name!r}.{hint} Known {kind}: {', '.join(known) or '(none)'}"
 
 
 def _env_flag(name: str) -> bool:

@@ -263,17 +263,11 @@ class LoadedYaml:
     path: str
 
     def where(self, loc: Path_) -> str:
-        """``FILE:LINE:COL`` of the deepest part of ``loc`` that exists in the file."""
+        """``FILE:LINE:COL`` of the deepest part of ``loc`` present in the file (its key, when a key)."""
         loc = tuple(loc)
         for n in range(len(loc), -1, -1):
-            p = self.positions.get(loc[:n])
-            if p is not None:
-                # an unknown key points at the key itself, not its value
-                kp = self.positions.get(loc[:n] + ("__key__",)) if n == len(loc) else None
-                line, col = kp or p
-                if n < len(loc) and n > 0:
-                    kp2 = self.positions.get(loc[: n] + ("__key__",))
-                    line, col = kp2 or p
+            if loc[:n] in self.positions:
+                line, col = self.positions.get(loc[:n] + ("__key__",), self.positions[loc[:n]])
                 return f"{self.path}:{line}:{col}"
         return f"{self.path}:1:1"
 

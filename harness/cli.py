@@ -1,0 +1,144 @@
+"""The ``harness`` command line (click). Exit codes follow DESIGN §6:
+0 ok, 1 regression (compare), 2 bad input or usage, 3 some runs failed, 130 interrupted."""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import json
+import sys
+import warnings
+from pathlib import Path
+
+import click
+
+from harness import __version__
+from harness.errors import HarnessError
+
+# Commands that live beside the code they drive, loaded only when used so that
+# `harness --help` and `harness validate` stay fast.
+LAZY_COMMANDS = {
+    "inspect": ("harness.inspect", "inspect_command"),
+    "compare": ("harness.report.compare", "compare_command"),
+    "render": ("harness.report.render", "render_command"),
+}
+
+
+class HarnessGroup(click.Group):
+    def list_commands(self, ctx):
+        return sorted(set(super().list_commands(ctx)) | set(LAZY_COMMANDS))
+
+    def get_command(self, ctx, name):
+        if name in LAZY_COMMANDS:
+            module, attr = LAZY_COMMANDS[name]
+            return getattr(importlib.import_module(module), attr)
+        return super().get_command(ctx, name)
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except HarnessError as exc:
+            click.echo(f"error: {exc}" if "\n" not in str(exc) else str(exc), err=True)
+            sys.exit(exc.exit_code)
+        except KeyboardInterrupt:
+            click.echo("interrupted: finished runs are committed to the cache", err=True)
+            sys.exit(130)
+
+
+def _plugins(strict: bool):
+    from harness.plugins import get_plugin_manager
+
+    return get_plugin_manager(strict=strict or None)
+
+
+def strict_option(f):
+    @click.option("--strict-plugins", is_flag=True, envvar="HARNESS_STRICT_PLUGINS",
+                  help="A plugin that fails to import is fatal (also HARNESS_STRICT_PLUGINS=1).")
+    @functools.wraps(f)
+    def wrapper(*args, strict_plugins=False, **kwargs):
+        return f(*args, strict_plugins=strict_plugins, **kwargs)
+
+    return wrapper
+
+
+@click.group(cls=HarnessGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="harness")
+def cli():
+    """Benchmark harness: which goal should a trajectory optimizer start from?"""
+    # Plugin import failures are reported as one readable line each.
+    warnings.formatwarning = lambda message, category, *args, **kwargs: f"warning: {message}\n"
+
+
+@cli.command("validate")
+@click.argument("suite", type=click.Path(dir_okay=False))
+@strict_option
+def validate_cmd(suite, strict_plugins):
+    """Check SUITE (schema, splits, plugin names) without running anything."""
+    from harness.suite import load_suite
+
+    s = load_suite(suite, plugins=_plugins(strict_plugins))
+    n = sum(sp.count for sp in s.splits.values())
+    click.echo(f"{suite}: ok — suite {s.name!r}, {len(s.splits)} splits ({n} situations), "
+               f"{len(s.experiments)} experiments")
+
+
+@cli.command("schema")
+def schema_cmd():
+    """Print the suite format as JSON Schema."""
+    from harness.suite import json_schema
+
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
+@cli.command("list")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: kind -> [{name, origin, status}].")
+@strict_option
+def list_cmd(as_json, strict_plugins):
+    """List the registered optimizers, features and learners, and every plugin module."""
+    described = _plugins(strict_plugins).describe()
+    if as_json:
+        click.echo(json.dumps(described, indent=2))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    for kind, rows in described.items():
+        table = Table(title=kind, show_lines=False)
+        for col in ("name", "origin", "status"):
+            table.add_column(col)
+        for row in rows:
+            table.add_row(row["name"], row["origin"], row["status"])
+        console.print(table)
+        for row in rows:
+            if row.get("error"):
+                console.print(f"[red]{row['name']}[/red]: {row['error'].strip().splitlines()[-1]}")
+
+
+@cli.command("run")
+@click.argument("suite", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Run directory (default: runs/<suite name>).")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="HARNESS_CACHE", default=None,
+              help="Experience cache (default: $HARNESS_CACHE or the user cache directory).")
+@click.option("--executor", type=click.Choice(["serial", "process", "dask"]), default="process", show_default=True)
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
+@click.option("--scheduler", default=None, help="Dask scheduler address tcp://host:port (dask executor).")
+@click.option("--fresh", is_flag=True, help="Ignore cached runs and recompute everything.")
+@strict_option
+def run_cmd(suite, out_dir, cache_dir, executor, workers, scheduler, fresh, strict_plugins):
+    """Run SUITE end to end and write leaderboards, figures and a report."""
+    from harness.pipeline import run_suite
+
+    plugins = _plugins(strict_plugins)
+    result = run_suite(suite, out_dir=out_dir, cache_dir=cache_dir, executor=executor, workers=workers,
+                       scheduler=scheduler, fresh=fresh, plugins=plugins)
+    sys.exit(result.exit_code)
+
+
+def main():  # console script entry point
+    cli(prog_name="harness")
+
+
+if __name__ == "__main__":
+    main()
