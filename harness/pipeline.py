@@ -1,0 +1,279 @@
+"""``harness run``: suite -> situations -> goal sets -> experience -> features -> methods -> outputs.
+
+Each stage is a function of its inputs and the suite's seeds (DESIGN §2). Only the experience
+(optimizer runs) and the goal sets (IK) are cached; everything after them is recomputed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from harness.api import FAILED_STATUSES, GoalTable
+from harness.errors import BadInputError, SceneError
+from harness.plugins import PluginManager, get_plugin_manager
+from harness.suite import Suite, load_suite
+
+log = logging.getLogger("harness")
+
+GOALSET_CACHE_VERSION = 1
+
+
+@dataclass
+class World:
+    """One situation with its scene and goal set."""
+
+    situation: Any
+    scene: Any
+    goal_set: Any
+
+
+@dataclass
+class RunResult:
+    exit_code: int
+    out_dir: Path
+    leaderboard: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------
+# Situations and goal sets
+# ---------------------------------------------------------------------------------------------
+def _goalset_key(situation, spec) -> str:
+    payload = {"situation": json.loads(situation.canonical_json()), "goal_set": spec.model_dump(mode="json"),
+               "version": GOALSET_CACHE_VERSION}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def _goalset_to_json(gs) -> dict:
+    return {
+        "n_yaw": gs.n_yaw,
+        "goals": [{"yaw_index": g.yaw_index, "yaw": g.yaw, "q": list(map(float, g.q))} for g in gs.goals],
+        "free": [bool(x) for x in gs.free],
+        "dropped": {str(k): v for k, v in gs.dropped.items()},
+    }
+
+
+def build_worlds(suite: Suite, robot, cache_dir: Path | None) -> dict[str, list[World]]:
+    """Sample every split the experiments use and build (or load) each situation's goal set."""
+    from harness.world.goalset import Goal, GoalSet, build_goal_set, grasp_region_for
+    from harness.world.situations import sample_situations
+
+    spec = suite.task.goal_set
+    cache = Path(cache_dir) / "goalsets" if cache_dir else None
+    if cache:
+        cache.mkdir(parents=True, exist_ok=True)
+    worlds: dict[str, list[World]] = {}
+    for split in suite.used_splits():
+        items = []
+        for situation in sample_situations(split, suite.splits[split], robot):
+            scene = situation.scene()
+            path = cache / f"{_goalset_key(situation, spec)}.json" if cache else None
+            gs = None
+            if path is not None and path.exists():
+                try:
+                    d = json.loads(path.read_text())
+                    region = grasp_region_for(situation, spec.grasp_height, robot)
+                    gs = GoalSet(
+                        region=region, n_yaw=d["n_yaw"],
+                        goals=[Goal(g["yaw_index"], g["yaw"], np.asarray(g["q"])) for g in d["goals"]],
+                        free=np.asarray(d["free"], dtype=bool),
+                        dropped={int(k): v for k, v in d["dropped"].items()},
+                    )
+                except (ValueError, KeyError, OSError):
+                    gs = None  # unreadable cache entry: recompute it
+            if gs is None:
+                gs = build_goal_set(robot, scene, np.asarray(situation.start), n_yaw=spec.yaw_samples,
+                                    grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
+                                    seed=int(situation.key()[:8], 16))
+                if path is not None:
+                    tmp = path.with_suffix(f".tmp{os.getpid()}")
+                    tmp.write_text(json.dumps(_goalset_to_json(gs)))
+                    os.replace(tmp, path)
+            if not gs.goals:
+                reasons = ", ".join(sorted(set(gs.dropped.values()))) or "none"
+                raise SceneError(
+                    f"split {split!r}, situation {situation.index}: every one of the {gs.n_yaw} goals was "
+                    f"dropped (reasons: {reasons}); widen the split's target or clutter ranges"
+                )
+            items.append(World(situation, scene, gs))
+        worlds[split] = items
+    return worlds
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+# ---------------------------------------------------------------------------------------------
+def _optimizer_params(suite: Suite, plugins: PluginManager) -> dict:
+    factory = plugins.get("optimizers", suite.optimizer.plugin).factory
+    try:
+        factory(**suite.optimizer.params)
+    except TypeError as exc:
+        raise BadInputError(f"optimizer {suite.optimizer.plugin!r}: bad parameters: {exc}") from None
+    return dict(suite.optimizer.params)
+
+
+def _feature_plugins(suite: Suite, plugins: PluginManager) -> list[tuple[str, Any]]:
+    out = []
+    for ref in suite.features.plugins:
+        try:
+            out.append((ref.plugin, plugins.create("features", ref.plugin, **ref.params)))
+        except TypeError as exc:
+            raise BadInputError(f"feature plugin {ref.plugin!r}: bad parameters: {exc}") from None
+    return out
+
+
+def _n_waypoints(suite: Suite, plugins: PluginManager) -> int:
+    opt = plugins.create("optimizers", suite.optimizer.plugin, **suite.optimizer.params)
+    return int(getattr(opt, "n_waypoints", 64))
+
+
+def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process", workers=None,
+              scheduler=None, fresh: bool = False, plugins: PluginManager | None = None) -> RunResult:
+    from harness.evaluation import evaluate_experiment
+    from harness.executors import make_executor
+    from harness.experience import build_experience, make_spec
+    from harness.features import build_feature_table
+    from harness.report import write_outputs
+    from harness.store import Store, default_cache_dir
+    from harness.world.robot import available_robots, load_robot
+
+    t0 = time.monotonic()
+    plugins = plugins or get_plugin_manager()
+    suite = load_suite(suite_path, plugins=plugins)  # nothing runs while the suite is invalid
+    if suite.robot not in available_robots():
+        raise BadInputError(f"{suite_path}: unknown robot {suite.robot!r}; known: {', '.join(available_robots())}")
+    opt_params = _optimizer_params(suite, plugins)
+    feature_plugins = _feature_plugins(suite, plugins)
+    method_factories = _method_plan(suite, plugins)
+    out = Path(out_dir) if out_dir else Path("runs") / suite.name
+    cache = Path(cache_dir) if cache_dir else default_cache_dir()
+
+    robot = load_robot(suite.robot)
+    worlds = build_worlds(suite, robot, cache)
+    grasp_height = suite.task.goal_set.grasp_height
+
+    specs = [
+        make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
+        for split in worlds for w in worlds[split] for goal in w.goal_set.goals
+    ]
+    store = Store.open(cache)
+    try:
+        with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
+            runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
+                                             retries=suite.execution.retries)
+            features = build_feature_table(
+                [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
+                robot, feature_plugins, _n_waypoints(suite, plugins),
+            )
+            table = features.merge(
+                runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
+                on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
+            )
+            runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
+            experiments = [
+                _run_experiment(exp, suite, table, plugins, method_factories, runner, store)
+                for exp in suite.experiments
+            ]
+    finally:
+        store.close()
+
+    dataset = {
+        "situations": {split: len(ws) for split, ws in worlds.items()},
+        "optimizer_runs": summary.optimizer_runs,
+        "cached_runs": summary.cached_runs,
+        "wall_s": round(time.monotonic() - t0, 2),
+        "experience_wall_s": round(summary.wall_s, 2),
+        "failures": dict(summary.failures),
+    }
+    leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
+                                figures=suite.report.figures)
+    failed = sum(summary.failures.values())
+    return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
+
+
+# ---------------------------------------------------------------------------------------------
+# Methods and experiments
+# ---------------------------------------------------------------------------------------------
+def _method_plan(suite: Suite, plugins: PluginManager) -> dict[str, Any]:
+    """Resolve every learner name once (unknown names were already refused by validation)."""
+    names = {m.learner for m in suite.methods} | {
+        m.learner for exp in suite.experiments for m in (exp.methods or [])
+    }
+    return {name: plugins.get("learners", name).factory for name in names}
+
+
+def _variants_of(factory, method_spec) -> list[str | None]:
+    declared = tuple(getattr(factory, "variants", (None,)))
+    if method_spec.variants is None:
+        return list(declared)
+    bad = [v for v in method_spec.variants if v not in declared]
+    if bad:
+        raise BadInputError(
+            f"learner {method_spec.learner!r} has no variant {bad[0]!r}; it has: "
+            f"{', '.join(str(v) for v in declared)}"
+        )
+    return list(method_spec.variants)
+
+
+def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store):
+    from harness.evaluation import evaluate_experiment
+    from harness.features import domain_adapt
+
+    all_columns = [c for _, p in _feature_plugins(suite, plugins) for c in p.columns]
+    columns = list(exp.columns or suite.features.columns or all_columns)
+    splits = [exp.train] + ([exp.validation] if exp.validation else []) + [exp.test]
+    frame = table[table["split"].isin(splits)].copy()
+    frame, learner_columns = domain_adapt(frame, columns, exp.train, enabled=suite.features.domain_adaptation)
+
+    def goal_table(split: str | None) -> GoalTable | None:
+        if split is None:
+            return None
+        rows = frame[frame["split"] == split].reset_index(drop=True)
+        return GoalTable(rows, tuple(learner_columns), trajectory=store.load_trajectory)
+
+    methods = []
+    for m in suite.methods_of(exp):
+        factory = factories[m.learner]
+        for variant in _variants_of(factory, m):
+            grid = factory.hyperparameter_grid(variant) if hasattr(factory, "hyperparameter_grid") else {}
+            grid = {k: v for k, v in grid.items() if k not in m.params}  # a fixed parameter is not searched
+            methods.append((factory, m.learner, variant, dict(m.params), grid))
+    return evaluate_experiment(
+        exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
+        runner, seed=suite.report.seed, goal_counts=exp.goal_counts,
+    )
+
+
+def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor):
+    """Run the optimizer in a test situation from a given trajectory (nearest-neighbour baseline)."""
+    from harness.experience import build_experience, make_spec
+
+    by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
+    grasp_height = suite.task.goal_set.grasp_height
+
+    def run(situation_id: str, init: np.ndarray) -> dict:
+        w = by_id[situation_id]
+        init = np.asarray(init, dtype=float)
+        # the goal nearest the trajectory's end seeds the goal configuration of the problem
+        goal = min(w.goal_set.goals, key=lambda g: float(np.linalg.norm(np.asarray(g.q) - init[-1])))
+        spec = make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=init)
+        rows, _ = build_experience([spec], store, executor, progress=False,
+                                   timeout_s=suite.execution.timeout_s, retries=suite.execution.retries)
+        row = rows.iloc[0]
+        return {"cost": float(row["cost"]), "collision_free": bool(row["collision_free"]),
+                "status": str(row["status"]), "run_key": str(row["run_key"])}
+
+    return run
+
+
+def failed(status: str) -> bool:
+    return status in FAILED_STATUSES
