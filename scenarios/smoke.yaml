@@ -16,6 +16,15 @@ splits:
 experiments:
   - {name: main, train: train, validation: validation, test: test}
 methods:
-  - {learner: svm, variants: [vanilla, data_efficient]}
+  - {learner: svm}
+  - {learner: ioc}
+  - {learner: linear_regression}
+  - {learner: gaussian_process}
+  - {learner: neural_net}
+  - {learner: ranking}
   - {learner: random}
+  - {learner: nearest_neighbour}
+  - {learner: nearest_neighbour_goal}
   - {learner: oracle}
+  - {learner: shortest_distance}
+  - {learner: cheapest_straight_line}
