@@ -1,0 +1,456 @@
+"""The evaluation protocol: fit on train, tune on validation, choose on test, score (DESIGN §5).
+
+Per test situation the metric is the paper's loss over the minimum (§4.3, Fig. 9 left),
+
+    loss = 100 · (U_chosen − U_min) / U_min,
+
+with ``U_min`` the best final cost over every goal of that situation (the optimizer started from the
+straight line to each goal). A method either names a row (a goal: its cost is looked up in the
+experience table) or hands back an initial trajectory, which a :data:`Runner` optimises in the
+test situation (the nearest-neighbour baseline, §4.1); such a run may beat ``U_min`` and its
+negative loss is reported as it is.
+
+Failures are never dropped silently:
+
+* a chosen run whose status is in :data:`harness.api.FAILED_STATUSES` (or whose cost is not finite)
+  is scored as the situation's *worst* successful goal and flagged (``failed``);
+* a situation in which every goal's run failed has no ``U_min``: it is kept in the choices table
+  with ``excluded=True`` and counted, but it cannot enter the mean.
+
+The validation search (issue 7 item 2) lives here, not in the learners: every combination of the
+learner's declared grid is fitted on train and scored by its mean loss over min on validation; the
+best (ties: the first in grid order) is refitted on train and used on test.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from harness.api import FAILED_STATUSES, Choice, GoalTable
+
+Runner = Callable[[str, np.ndarray], dict]
+"""``runner(situation_id, init_trajectory) -> {"cost", "collision_free", "status", "run_key"}``
+(optionally ``"wall_s"``): run the suite's optimizer in that situation from the given trajectory."""
+
+Factory = Callable[..., Any]
+
+CHOICE_COLUMNS = (
+    "situation_id", "chosen_yaw_index", "chosen_cost", "min_cost", "loss_over_min_pct", "best",
+    "collision_free", "status", "failed", "excluded", "choose_ms", "run_wall_s", "run_key", "note",
+)
+GOAL_COUNT_COLUMNS = ("method", "variant", "n_goals", "predicted_min_cost", "true_min_cost", "n_situations")
+TRAJECTORY_INIT = -1  # chosen_yaw_index of a choice that is a trajectory, not a goal
+
+
+# --------------------------------------------------------------------------------------------
+# Metric
+# --------------------------------------------------------------------------------------------
+def loss_over_min_pct(chosen_cost: float, min_cost: float) -> float:
+    """Percentage loss of the chosen final cost over the best one, ``100 (U_c − U_min) / U_min``.
+
+    The paper's metric (§4.2–4.3, Fig. 8 and 9). ``U_min`` must be positive: CHOMP's smoothness
+    prior makes every trajectory that moves have a positive cost.
+    """
+    chosen, best = float(chosen_cost), float(min_cost)
+    if not np.isfinite(best) or best <= 0.0:
+        raise ValueError(f"loss over min needs a positive, finite minimum cost, got {best!r}")
+    if not np.isfinite(chosen):
+        raise ValueError(f"loss over min needs a finite chosen cost, got {chosen!r}")
+    return 100.0 * (chosen - best) / best
+
+
+def situation_rng(seed: int, situation_id: str, *extra: int) -> np.random.Generator:
+    """The generator a method gets for one situation: independent of order, process and method."""
+    key = [int(seed), zlib.crc32(str(situation_id).encode("utf-8")), *map(int, extra)]
+    return np.random.default_rng(np.random.SeedSequence(key))
+
+
+def _successful(frame: pd.DataFrame) -> np.ndarray:
+    status = frame["status"].astype(str).to_numpy()
+    cost = frame["cost"].to_numpy(dtype=float)
+    return ~np.isin(status, list(FAILED_STATUSES)) & np.isfinite(cost)
+
+
+def _result_row(situation_id: str, **values: Any) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "situation_id": situation_id, "chosen_yaw_index": TRAJECTORY_INIT, "chosen_cost": np.nan,
+        "min_cost": np.nan, "loss_over_min_pct": np.nan, "best": False, "collision_free": False,
+        "status": "", "failed": False, "excluded": False, "choose_ms": np.nan, "run_wall_s": np.nan,
+        "run_key": "", "note": "",
+    }
+    row.update(values)
+    return row
+
+
+def exclusion_reason(frame: pd.DataFrame) -> str | None:
+    """Why a situation cannot be scored (no successful goal, or a non-positive minimum), else None."""
+    ok = _successful(frame)
+    if not ok.any():
+        return f"every goal's run failed ({len(frame)} goals): no minimum cost, excluded from the metric"
+    best = float(frame["cost"].to_numpy(dtype=float)[ok].min())
+    if best <= 0.0:
+        return f"minimum cost {best!r} is not positive: loss over min undefined, excluded from the metric"
+    return None
+
+
+def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner: Runner | None) -> dict:
+    """Score one method's choice in one situation (``frame``: that situation's rows, with outcomes).
+
+    Returns one row of the choices table (:data:`CHOICE_COLUMNS` without ``choose_ms``).
+    """
+    reason = exclusion_reason(frame)
+    if reason is not None:
+        return _result_row(situation_id, excluded=True, note=reason)
+    ok = _successful(frame)
+    costs = frame["cost"].to_numpy(dtype=float)
+    min_cost, worst = float(costs[ok].min()), float(costs[ok].max())
+
+    if choice.row is not None:
+        r = int(choice.row)
+        if not 0 <= r < len(frame):
+            raise IndexError(f"{situation_id}: choice row {r} is outside the {len(frame)} rows offered")
+        row = frame.iloc[r]
+        yaw_index = int(row["yaw_index"])
+        cost = float(row["cost"])
+        status = str(row["status"])
+        collision_free = bool(row["collision_free"]) if "collision_free" in frame.columns else False
+        wall = float(row["wall_s"]) if "wall_s" in frame.columns else np.nan
+        run_key = str(row["run_key"]) if "run_key" in frame.columns else ""
+    elif choice.init_trajectory is not None:
+        if runner is None:
+            raise ValueError(f"{situation_id}: the method returned an initial trajectory, but no "
+                             "runner was given to optimise from it")
+        out = runner(situation_id, np.asarray(choice.init_trajectory, dtype=float))
+        yaw_index = TRAJECTORY_INIT
+        cost = float(out.get("cost", np.nan))
+        status = str(out.get("status", "error"))
+        collision_free = bool(out.get("collision_free", False))
+        wall = float(out.get("wall_s", np.nan))
+        run_key = str(out.get("run_key", ""))
+    else:
+        raise ValueError(f"{situation_id}: a Choice needs either row or init_trajectory")
+
+    failed = status in FAILED_STATUSES or not np.isfinite(cost)
+    note = choice.note
+    if failed:
+        # A failed run is the worst outcome a method can pick; score it as the worst real goal.
+        note = "; ".join(x for x in (note, f"chosen run failed ({status}): scored as the worst goal") if x)
+        loss = loss_over_min_pct(worst, min_cost)
+        collision_free = False  # a failed run is not a usable result, whatever its last waypoints did
+    else:
+        loss = loss_over_min_pct(cost, min_cost)
+    return _result_row(
+        situation_id, chosen_yaw_index=yaw_index, chosen_cost=cost, min_cost=min_cost,
+        loss_over_min_pct=loss, best=bool(not failed and cost <= min_cost), collision_free=collision_free,
+        status=status, failed=failed, run_wall_s=wall, run_key=run_key, note=note,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+@dataclass
+class MethodResult:
+    """One method (and variant) evaluated on one experiment.
+
+    ``choices`` has one row per test situation (:data:`CHOICE_COLUMNS`); ``validation_curve`` one
+    entry per grid combination, ``{"params", "loss_over_min_pct", "n_situations"}`` (Fig. 6 right);
+    ``predictions`` (learners with ``predicts_cost``) the test rows' actual and predicted cost
+    (Fig. 6 left and centre).
+    """
+
+    method: str
+    variant: str | None
+    hyperparameters: dict[str, Any]
+    validation_curve: list[dict[str, Any]]
+    choices: pd.DataFrame
+    fit_s: float
+    predictions: pd.DataFrame | None = None
+
+    @property
+    def label(self) -> str:
+        return self.method if self.variant is None else f"{self.method} ({self.variant})"
+
+
+@dataclass
+class ExperimentResult:
+    """Every method of one suite experiment; ``goal_count_curve`` has :data:`GOAL_COUNT_COLUMNS`."""
+
+    name: str
+    similarity: float | None
+    methods: list[MethodResult]
+    goal_count_curve: pd.DataFrame | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """What to evaluate: a registered factory's name, its variant, fixed params and search grid."""
+
+    method: str
+    variant: str | None = None
+    params: Mapping[str, Any] = field(default_factory=dict)
+    grid: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+
+
+def as_method_run(spec: Any) -> MethodRun:
+    """Accept a :class:`MethodRun`, a mapping, a ``(method, variant, params, grid)`` tuple or any
+    object with those attributes."""
+    if isinstance(spec, MethodRun):
+        return spec
+    if isinstance(spec, Mapping):
+        return MethodRun(spec["method"], spec.get("variant"), dict(spec.get("params") or {}),
+                         dict(spec.get("grid") or {}))
+    if isinstance(spec, tuple):
+        method, variant, params, grid = spec
+        return MethodRun(method, variant, dict(params or {}), dict(grid or {}))
+    return MethodRun(spec.method, getattr(spec, "variant", None), dict(getattr(spec, "params", None) or {}),
+                     dict(getattr(spec, "grid", None) or {}))
+
+
+# --------------------------------------------------------------------------------------------
+# Protocol
+# --------------------------------------------------------------------------------------------
+def _situations(table: GoalTable) -> Iterator[tuple[str, pd.DataFrame]]:
+    for sid, sub in table.frame.groupby("situation_id", sort=False):
+        yield str(sid), sub.reset_index(drop=True)
+
+
+def _offered(learner: Any, table: GoalTable, frame: pd.DataFrame) -> GoalTable:
+    """The rows a learner may look at when choosing: outcomes hidden unless it is the oracle."""
+    sub = GoalTable(frame, table.feature_columns, table.trajectory, table.extras)
+    return sub if getattr(learner, "needs_outcomes", False) else sub.without_outcomes()
+
+
+def choose_all(learner: Any, table: GoalTable, runner: Runner | None, seed: int) -> pd.DataFrame:
+    """Let a fitted learner choose in every situation of ``table`` and score each choice."""
+    rows = []
+    for sid, frame in _situations(table):
+        reason = exclusion_reason(frame)
+        if reason is not None:  # kept and counted, never silently dropped
+            rows.append(_result_row(sid, excluded=True, note=reason))
+            continue
+        offered = _offered(learner, table, frame)
+        rng = situation_rng(seed, sid)
+        t0 = time.perf_counter()
+        choice = learner.choose(offered, rng)
+        choose_ms = 1e3 * (time.perf_counter() - t0)
+        if not isinstance(choice, Choice):
+            raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
+                            "expected harness.api.Choice")
+        row = score_choice(sid, frame, choice, runner)
+        row["choose_ms"] = choose_ms
+        rows.append(row)
+    return pd.DataFrame(rows, columns=list(CHOICE_COLUMNS))
+
+
+def mean_loss(choices: pd.DataFrame) -> float:
+    """Mean loss over min of the scored (non-excluded) situations; NaN when there are none."""
+    scored = choices.loc[~choices["excluded"].astype(bool), "loss_over_min_pct"].to_numpy(dtype=float)
+    return float(scored.mean()) if scored.size else float("nan")
+
+
+def _grid_combinations(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    names = list(grid)
+    axes = []
+    for name in names:
+        values = grid[name]
+        if not isinstance(values, (str, bytes, Mapping)) and hasattr(values, "__iter__"):
+            values = list(values)
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"hyper-parameter grid entry {name!r} must be a non-empty list of values")
+        axes.append(values)
+    return [dict(zip(names, combo)) for combo in itertools.product(*axes)]
+
+
+def _build(factory: Factory, variant: str | None, params: Mapping[str, Any], combo: Mapping[str, Any]):
+    clash = set(params) & set(combo)
+    if clash:
+        raise ValueError(f"parameters {sorted(clash)} are both fixed in the suite and searched on validation")
+    return factory(variant=variant, **params, **combo)
+
+
+def _fit(learner: Any, train: GoalTable, what: str):
+    try:
+        return learner.fit(train) or learner
+    except Exception as exc:
+        exc.add_note(f"while fitting {what}")
+        raise
+
+
+def _predictions(learner: Any, test: GoalTable) -> pd.DataFrame | None:
+    if not getattr(learner, "predicts_cost", False):
+        return None
+    predict = getattr(learner, "predict_cost", None) or learner.score
+    parts = []
+    for _, frame in _situations(test):
+        offered = GoalTable(frame, test.feature_columns, None, test.extras).without_outcomes()
+        predicted = np.asarray(predict(offered), dtype=float).reshape(-1)
+        parts.append(pd.DataFrame({
+            "situation_id": frame["situation_id"].to_numpy(), "yaw_index": frame["yaw_index"].to_numpy(),
+            "cost": frame["cost"].to_numpy(dtype=float), "predicted_cost": predicted,
+        }))
+    return pd.concat(parts, ignore_index=True) if parts else None
+
+
+def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: GoalTable | None,
+              test: GoalTable, runner: Runner | None, seed: int) -> tuple[MethodResult, Any]:
+    label = run.method if run.variant is None else f"{run.method} ({run.variant})"
+    params = dict(run.params)
+    curve: list[dict[str, Any]] = []
+    best_combo: dict[str, Any] = {}
+    if run.grid and validation is not None:
+        best_loss = np.inf
+        for combo in _grid_combinations(run.grid):
+            learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
+            choices = choose_all(learner, validation, runner, seed)
+            loss = mean_loss(choices)
+            curve.append({"params": combo, "loss_over_min_pct": loss,
+                          "n_situations": int((~choices["excluded"].astype(bool)).sum())})
+            if np.isfinite(loss) and loss < best_loss:  # strict: ties keep the first in grid order
+                best_loss, best_combo = loss, combo
+        if not np.isfinite(best_loss):
+            best_combo = curve[0]["params"]
+    t0 = time.perf_counter()
+    learner = _fit(_build(factory, run.variant, params, best_combo), train, label)
+    fit_s = time.perf_counter() - t0
+    choices = choose_all(learner, test, runner, seed)
+    result = MethodResult(
+        method=run.method, variant=run.variant, hyperparameters={**params, **best_combo},
+        validation_curve=curve, choices=choices, fit_s=fit_s, predictions=_predictions(learner, test),
+    )
+    return result, learner
+
+
+def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
+                    grid: Mapping[str, Sequence[Any]], train: GoalTable, validation: GoalTable | None,
+                    test: GoalTable, runner: Runner | None, seed: int) -> MethodResult:
+    """Tune, fit and test one method (issue 7 item 2; DESIGN §5 metric).
+
+    Every combination of ``grid`` (``itertools.product`` in the grid's order) is built as
+    ``factory(variant=variant, **params, **combo)``, fitted on ``train`` and scored by its mean loss
+    over min on ``validation``; the lowest wins (ties: the first). An empty grid, or no validation
+    split, skips the search and uses the learner's defaults. The winner is refitted on ``train``
+    (``fit_s`` times this fit) and chooses once per ``test`` situation.
+    """
+    run = MethodRun(method, variant, dict(params or {}), dict(grid or {}))
+    return _evaluate(factory, run, train, validation, test, runner, seed)[0]
+
+
+def _evenly_spaced(n_rows: int, n_goals: int) -> np.ndarray:
+    """``n_goals`` positions spread evenly over ``n_rows`` (a coarser discretisation of the yaw)."""
+    if n_goals >= n_rows:
+        return np.arange(n_rows)
+    return np.unique(np.round(np.linspace(0, n_rows - 1, n_goals)).astype(int))
+
+
+def goal_count_curve(learner: Any, method: str, variant: str | None, test: GoalTable,
+                     goal_counts: Sequence[int], seed: int) -> pd.DataFrame | None:
+    """Fig. 9 right: offer each test situation only ``n`` goals (evenly spaced in yaw) and record
+    the cost of the goal the learner picks among them against the best cost among them.
+
+    Returns one row per ``n`` with the means over the situations; ``None`` for a method that
+    chooses trajectories rather than goals.
+    """
+    out = []
+    for n in sorted(set(int(g) for g in goal_counts)):
+        if n < 1:
+            raise ValueError(f"goal count {n} must be at least 1")
+        picked, true = [], []
+        for sid, frame in _situations(test):
+            frame = frame.sort_values("yaw_index", kind="stable").reset_index(drop=True)
+            sub = frame.iloc[_evenly_spaced(len(frame), n)].reset_index(drop=True)
+            ok = _successful(sub)
+            if not ok.any():
+                continue
+            choice = learner.choose(_offered(learner, test, sub), situation_rng(seed, sid, n))
+            if choice.row is None:
+                return None
+            costs = sub["cost"].to_numpy(dtype=float)
+            r = int(choice.row)
+            picked.append(costs[r] if ok[r] else costs[ok].max())
+            true.append(costs[ok].min())
+        if picked:
+            out.append({"method": method, "variant": variant, "n_goals": n,
+                        "predicted_min_cost": float(np.mean(picked)), "true_min_cost": float(np.mean(true)),
+                        "n_situations": len(picked)})
+    return pd.DataFrame(out, columns=list(GOAL_COUNT_COLUMNS)) if out else None
+
+
+def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]], train: GoalTable,
+                        validation: GoalTable | None, test: GoalTable, runner: Runner | None, seed: int,
+                        goal_counts: Sequence[int] | None = None) -> ExperimentResult:
+    """Evaluate every ``(factory, method spec)`` of one experiment (an ``ExperimentSpec`` or any
+    object with ``name`` and ``similarity``). ``goal_counts`` (default: the experiment's) adds the
+    Fig. 9 right curve for every method that chooses goals."""
+    if goal_counts is None:
+        goal_counts = getattr(experiment, "goal_counts", None)
+    results, curves, notes = [], [], []
+    for factory, spec in methods:
+        run = as_method_run(spec)
+        result, learner = _evaluate(factory, run, train, validation, test, runner, seed)
+        results.append(result)
+        if goal_counts:
+            curve = goal_count_curve(learner, run.method, run.variant, test, goal_counts, seed)
+            if curve is None:
+                notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
+            else:
+                curves.append(curve)
+    return ExperimentResult(
+        name=str(experiment.name), similarity=getattr(experiment, "similarity", None), methods=results,
+        goal_count_curve=pd.concat(curves, ignore_index=True) if curves else None, notes=notes,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Summary statistics
+# --------------------------------------------------------------------------------------------
+def bootstrap_ci(values: np.ndarray, n_boot: int, seed: int, level: float = 0.95) -> list[float] | None:
+    """Seeded percentile bootstrap interval of the mean; ``None`` without resamples or data."""
+    values = np.asarray(values, dtype=float)
+    if n_boot <= 0 or values.size == 0:
+        return None
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), values.size]))
+    chunk = max(1, 2_000_000 // values.size)  # bounded memory for large n_boot × n
+    means = np.empty(n_boot)
+    for start in range(0, n_boot, chunk):
+        stop = min(n_boot, start + chunk)
+        idx = rng.integers(0, values.size, size=(stop - start, values.size))
+        means[start:stop] = values[idx].mean(axis=1)
+    tail = 100.0 * (1.0 - level) / 2.0
+    lo, hi = np.percentile(means, [tail, 100.0 - tail])
+    return [float(lo), float(hi)]
+
+
+def summarize(choices: pd.DataFrame, n_boot: int, seed: int) -> dict[str, Any]:
+    """The leaderboard metrics of one method: loss over min (mean — the paper's number — median,
+    seeded bootstrap 95 % interval), best-goal rate, collision-free rate, counts of scored
+    situations, failed choices (scored as the worst goal) and excluded situations."""
+    excluded = choices["excluded"].astype(bool).to_numpy()
+    scored = choices.loc[~excluded]
+    loss = scored["loss_over_min_pct"].to_numpy(dtype=float)
+    if not np.isfinite(loss).all():
+        raise ValueError("a scored situation has no finite loss over min; it should have been excluded")
+    n = int(loss.size)
+    choose_ms = scored["choose_ms"].to_numpy(dtype=float) if "choose_ms" in scored else np.array([])
+    choose_ms = choose_ms[np.isfinite(choose_ms)]
+    return {
+        "loss_over_min_pct": {
+            "mean": float(loss.mean()) if n else None,
+            "median": float(np.median(loss)) if n else None,
+            "ci95": bootstrap_ci(loss, n_boot, seed),
+        },
+        "best_goal_rate": float(scored["best"].astype(bool).mean()) if n else None,
+        "collision_free_rate": float(scored["collision_free"].astype(bool).mean()) if n else None,
+        "n_test_situations": n,
+        "failed_choices": int(scored["failed"].astype(bool).sum()),
+        "excluded_situations": int(excluded.sum()),
+        "choose_ms": float(choose_ms.mean()) if choose_ms.size else None,
+    }
