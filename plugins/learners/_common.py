@@ -1,0 +1,172 @@
+"""Pieces shared by the built-in learners: training costs, truncation, per-situation grouping.
+
+Not a plugin (it registers nothing). Every learner sees training costs through :func:`clean_costs`,
+so failed optimizer runs are handled the same way everywhere:
+
+* a run whose ``status`` is in :data:`harness.api.FAILED_STATUSES`, or whose cost is NaN/inf, gets the
+  worst successful cost of its situation (it is at least as bad a choice as the worst goal that worked);
+* a training situation in which every run failed carries no information about which goal is better
+  and is left out.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from sklearn.preprocessing import StandardScaler
+
+from harness.api import FAILED_STATUSES, GoalTable, Learner
+
+
+def situation_codes(situation_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Integer code per row (situations numbered in order of first appearance) and the ids."""
+    codes, uniques = pd.factorize(pd.Series(situation_ids), sort=False)
+    return codes.astype(np.intp), np.asarray(uniques)
+
+
+def failed_mask(table: GoalTable) -> np.ndarray:
+    """Rows whose run failed: a failed status or a cost that is not a finite number."""
+    frame = table.frame
+    if "cost" not in frame.columns:
+        raise ValueError("the training table has no 'cost' column: fit needs the optimizer outcomes")
+    cost = pd.to_numeric(frame["cost"], errors="coerce").to_numpy(dtype=float)
+    failed = ~np.isfinite(cost)
+    if "status" in frame.columns:
+        failed |= frame["status"].isin(FAILED_STATUSES).to_numpy()
+    return failed
+
+
+def clean_costs(table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
+    """Training costs with failed runs replaced, and the rows of usable situations.
+
+    Returns
+    -------
+    cost : (N,) float
+        The run's cost; a failed run gets its situation's worst successful cost; NaN in situations
+        where every run failed.
+    keep : (N,) bool
+        True for rows of situations with at least one successful run.
+    """
+    failed = failed_mask(table)
+    cost = pd.to_numeric(table.frame["cost"], errors="coerce").to_numpy(dtype=float)
+    codes, uniques = situation_codes(table.situation_ids)
+    worst = np.full(len(uniques), -np.inf)
+    np.maximum.at(worst, codes[~failed], cost[~failed])
+    usable = np.isfinite(worst)
+    keep = usable[codes]
+    out = np.where(failed, worst[codes], cost)
+    out[~keep] = np.nan
+    return out, keep
+
+
+def situation_minimum(cost: np.ndarray, codes: np.ndarray, n_groups: int) -> np.ndarray:
+    """Per-row minimum cost of the row's situation."""
+    best = np.full(n_groups, np.inf)
+    np.minimum.at(best, codes, cost)
+    return best[codes]
+
+
+def truncate_costs(cost: np.ndarray, quantile: float) -> tuple[np.ndarray, float]:
+    """Paper §3.2.3b: clip the training costs at their ``quantile`` (over all training rows).
+
+    ``quantile = 1`` keeps every cost (the threshold is the largest one).
+    """
+    if not 0.0 < quantile <= 1.0:
+        raise ValueError(f"truncate_quantile must be in (0, 1], got {quantile!r}")
+    threshold = float(np.quantile(cost, quantile))
+    return np.minimum(cost, threshold), threshold
+
+
+def padded_index(codes: np.ndarray, n_groups: int) -> np.ndarray:
+    """(S, G_max) matrix of row positions per situation, padded with -1 (for batched argmins)."""
+    order = np.argsort(codes, kind="stable")
+    counts = np.bincount(codes, minlength=n_groups)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(codes)) - np.repeat(starts, counts)
+    index = np.full((n_groups, int(counts.max(initial=0))), -1, dtype=np.intp)
+    index[codes[order], slot] = order
+    return index
+
+
+def fit_scaler(X: np.ndarray) -> StandardScaler:
+    """Standardise with training statistics; a constant column is only centred."""
+    return StandardScaler().fit(X)
+
+
+class GoalLearner(Learner):
+    """Common checks of the built-in learners: variant, feature columns, finite features."""
+
+    def _check_variant(self) -> None:
+        if self.variant not in self.variants:
+            raise ValueError(
+                f"{type(self).__name__}: unknown variant {self.variant!r}; "
+                f"choose one of {', '.join(map(repr, self.variants))}"
+            )
+
+    def _fit_features(self, table: GoalTable) -> np.ndarray:
+        """Record the feature columns (fitted state) and return the training feature matrix."""
+        self._check_variant()
+        if len(table.frame) == 0:
+            raise ValueError(f"{type(self).__name__}: cannot fit on an empty table")
+        self.feature_columns_ = tuple(table.feature_columns)
+        self.n_features_in_ = len(self.feature_columns_)
+        return self._checked_X(table)
+
+    def _features(self, table: GoalTable) -> np.ndarray:
+        """Feature matrix of rows to score; the columns must be the ones fit saw."""
+        if not hasattr(self, "feature_columns_"):
+            raise RuntimeError(f"{type(self).__name__} is not fitted: call fit(table) first")
+        if tuple(table.feature_columns) != self.feature_columns_:
+            raise ValueError(
+                f"{type(self).__name__} was fitted on columns {list(self.feature_columns_)} "
+                f"but asked to score columns {list(table.feature_columns)}"
+            )
+        return self._checked_X(table)
+
+    def _checked_X(self, table: GoalTable) -> np.ndarray:
+        X = table.X
+        if not np.isfinite(X).all():
+            bad = [c for c, ok in zip(table.feature_columns, np.isfinite(X).all(axis=0)) if not ok]
+            raise ValueError(f"{type(self).__name__}: non-finite values in feature column(s) {bad}")
+        return X
+
+
+class CostRegressor(GoalLearner):
+    """Argmin regression (paper §3.2.3): predict each goal's final cost, choose the lowest.
+
+    The vanilla variant fits the costs as they are; the data-efficient variant clips them at the
+    ``truncate_quantile`` quantile of all training costs (§3.2.3b) so the fit spends itself on telling
+    good goals from mediocre ones rather than on the magnitude of the outliers. ``score`` is the
+    predicted (truncated, for the data-efficient variant) cost, which the report plots (Fig. 6).
+    """
+
+    predicts_cost = True
+    # Used when the data-efficient variant is built without a validated threshold.
+    default_truncate_quantile = 0.7
+
+    def _targets(self, table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
+        """Training features and (possibly truncated) costs; sets ``threshold_``."""
+        X = self._fit_features(table)
+        cost, keep = clean_costs(table)
+        if not keep.any():
+            raise ValueError(f"{type(self).__name__}: every training run failed; nothing to fit")
+        X, cost = X[keep], cost[keep]
+        quantile = self._truncate_quantile()
+        if quantile is None:
+            self.threshold_ = float("inf")
+            return X, cost
+        y, self.threshold_ = truncate_costs(cost, quantile)
+        return X, y
+
+    def _truncate_quantile(self) -> float | None:
+        q: Any = getattr(self, "truncate_quantile", None)
+        if self.variant == "vanilla":
+            if q is not None:
+                raise ValueError(
+                    f"{type(self).__name__}: the vanilla variant fits untruncated costs (paper §3.2.3a); "
+                    f"truncate_quantile={q!r} needs variant='data_efficient'"
+                )
+            return None
+        return self.default_truncate_quantile if q is None else float(q)

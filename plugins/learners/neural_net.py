@@ -1,0 +1,127 @@
+"""One-hidden-layer neural network regression of the final cost (paper §3.2.3), in torch."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from harness import hookimpl
+from harness.api import GoalTable
+from harness_plugins.learners._common import CostRegressor, fit_scaler
+
+HIDDEN_SIZES = [8, 16, 32]
+WEIGHT_DECAYS = [1e-3, 1e-2, 1e-1]
+TRUNCATE_QUANTILES = [0.3, 0.5, 0.7, 0.9, 1.0]
+
+
+class NeuralNet(CostRegressor):
+    """``U(g) ≈ w₂ᵀ tanh(W₁ f_g + b₁) + b₂``, the paper's back-propagation network with one hidden layer.
+
+    Features and targets are standardised with training statistics. The loss is the mean squared
+    error plus ``weight_decay · (‖W₁‖² + ‖w₂‖²)`` (biases are not decayed), minimised full-batch with
+    L-BFGS in float64 on one thread, with ``torch.manual_seed(random_state)`` and deterministic
+    algorithms, so a refit gives bit-identical predictions. The hidden size and the weight decay are
+    validated for both variants, as in the paper.
+
+    Parameters
+    ----------
+    variant : {"vanilla", "data_efficient"}
+        ``data_efficient`` clips the training costs at ``truncate_quantile`` (§3.2.3b).
+    hidden_size : int
+        Units in the hidden layer.
+    weight_decay : float
+        L2 penalty coefficient on the weights.
+    truncate_quantile : float in (0, 1] or None
+        Data-efficient variant only; ``None`` uses 0.7.
+    max_iter : int
+        L-BFGS iterations.
+    random_state : int
+        Seed of the weight initialisation.
+
+    Attributes
+    ----------
+    W1_ (d, h), b1_ (h,), w2_ (h,), b2_ : the trained weights as numpy arrays
+    scaler_, y_mean_, y_scale_ : feature and target standardisation
+    threshold_ : float
+    loss_ : float
+        Final training objective (standardised units).
+    """
+
+    def __init__(
+        self,
+        variant: str = "vanilla",
+        hidden_size: int = 16,
+        weight_decay: float = 1e-2,
+        truncate_quantile: float | None = None,
+        max_iter: int = 200,
+        random_state: int = 0,
+    ):
+        self.variant = variant
+        self.hidden_size = hidden_size
+        self.weight_decay = weight_decay
+        self.truncate_quantile = truncate_quantile
+        self.max_iter = max_iter
+        self.random_state = random_state
+
+    @classmethod
+    def hyperparameter_grid(cls, variant):
+        grid = {"hidden_size": list(HIDDEN_SIZES), "weight_decay": list(WEIGHT_DECAYS)}
+        if variant == "data_efficient":
+            grid["truncate_quantile"] = list(TRUNCATE_QUANTILES)
+        return grid
+
+    def fit(self, table: GoalTable) -> "NeuralNet":
+        X, y = self._targets(table)
+        self.scaler_ = fit_scaler(X)
+        self.y_mean_ = float(y.mean())
+        self.y_scale_ = float(y.std()) or 1.0
+        Xt = torch.from_numpy(self.scaler_.transform(X).astype(np.float64))
+        yt = torch.from_numpy((y - self.y_mean_) / self.y_scale_)
+
+        threads = torch.get_num_threads()
+        deterministic = torch.are_deterministic_algorithms_enabled()
+        try:
+            # Global torch settings are restored afterwards: a learner must not change its caller's.
+            torch.set_num_threads(1)
+            torch.use_deterministic_algorithms(True)
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(self.random_state)
+                hidden = torch.nn.Linear(X.shape[1], int(self.hidden_size), dtype=torch.float64)
+                out = torch.nn.Linear(int(self.hidden_size), 1, dtype=torch.float64)
+            params = [*hidden.parameters(), *out.parameters()]
+            optimizer = torch.optim.LBFGS(
+                params, lr=1.0, max_iter=int(self.max_iter), history_size=20,
+                tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe",
+            )
+
+            def objective() -> torch.Tensor:
+                optimizer.zero_grad()
+                pred = out(torch.tanh(hidden(Xt))).squeeze(1)
+                loss = torch.mean((pred - yt) ** 2) + self.weight_decay * (
+                    hidden.weight.pow(2).sum() + out.weight.pow(2).sum()
+                )
+                loss.backward()
+                return loss
+
+            optimizer.step(objective)
+            self.loss_ = float(objective().detach())
+        finally:
+            torch.set_num_threads(threads)
+            torch.use_deterministic_algorithms(deterministic)
+
+        self.W1_ = hidden.weight.detach().numpy().T.copy()
+        self.b1_ = hidden.bias.detach().numpy().copy()
+        self.w2_ = out.weight.detach().numpy()[0].copy()
+        self.b2_ = float(out.bias.detach().numpy()[0])
+        return self
+
+    def score(self, table: GoalTable) -> np.ndarray:
+        X = self._features(table)
+        Z = self.scaler_.transform(X)
+        pred = np.tanh(Z @ self.W1_ + self.b1_) @ self.w2_ + self.b2_
+        return pred * self.y_scale_ + self.y_mean_
+
+
+@hookimpl
+def harness_register_learners(register):
+    register("neural_net", NeuralNet)
