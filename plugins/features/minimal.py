@@ -23,13 +23,15 @@ d_b(q) = sdf(x_b(q)) − r_b:
                                         ``target_tolerance``: sdf_target(x_b(q)) − r_b < −tolerance
 ======================================  =========================================================
 
-The scene SDF includes the table, the clutter and the target. ``target_collision`` uses the exact
+The scene SDF includes the table, the clutter and the target (the target only with
+``include_target``, for the two costs; always for the elbow room). ``target_collision`` uses the exact
 analytic SDF of the target cylinder alone
 (:func:`harness.world.scene.cylinder_sdf`, not fcl): it is the same sphere body model the optimizer's
 obstacle term sees, and it vectorises over all (goal, waypoint, sphere) triples at once.
 
-Forward kinematics of all G·T straight-line waypoints is one batched pass over
-``robot.chain`` (:func:`sphere_centers_batch`), checked against pinocchio in the tests.
+Forward kinematics and the scene SDF of all G·T straight-line waypoints are one fused numba pass
+over ``robot.chain`` and ``scene.arrays()`` (:mod:`harness_plugins.features.sphere_distances`),
+checked against pinocchio and ``Scene.signed_distance`` in the tests.
 """
 
 from __future__ import annotations
@@ -39,45 +41,6 @@ import numpy as np
 from harness import hookimpl
 from harness.api import Feature, FeatureContext
 from harness.errors import BadInputError
-from harness.world.potential import obstacle_potential
-from harness.world.scene import cylinder_sdf
-
-
-def _rotation_batch(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for one unit axis (3,) and many angles (N,): (N,3,3)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s = np.sin(angle)[:, None, None]
-    c = np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
-def joint_poses_batch(chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World rotations (n+1, N, 3, 3) and positions (n+1, N, 3) of every joint frame for N
-    configurations, T_i = T_parent(i) · placement[i] · Rot(axis[i], q_i) (robot.KinematicChain).
-
-    Index n (i.e. -1) is the base frame (identity), so ``R[chain.sphere_joint]`` also serves
-    spheres fixed to the base.
-    """
-    q = np.asarray(q, dtype=float)
-    N, n = q.shape
-    R = np.empty((n + 1, N, 3, 3))
-    p = np.empty((n + 1, N, 3))
-    R[n] = np.eye(3)
-    p[n] = 0.0
-    for j in range(n):
-        par = int(chain.parent[j])  # parents precede children in a serial chain; -1 picks index n
-        rot_p, pos_p = R[par], p[par]
-        placement = chain.placement[j]
-        R[j] = rot_p @ placement[:3, :3] @ _rotation_batch(chain.axis[j], q[:, j])
-        p[j] = pos_p + rot_p @ placement[:3, 3]
-    return R, p
-
-
-def sphere_centers_batch(chain, q: np.ndarray) -> np.ndarray:
-    """World centres (N, S, 3) of the body spheres for configurations ``q`` (N, n)."""
-    R, p = joint_poses_batch(chain, q)
-    sj = np.asarray(chain.sphere_joint)
-    return (np.einsum("snij,sj->nsi", R[sj], chain.sphere_offset) + p[sj].transpose(1, 0, 2))
 
 
 def goal_radius(free: np.ndarray, yaw_index: np.ndarray) -> np.ndarray:
@@ -102,6 +65,8 @@ def goal_radius(free: np.ndarray, yaw_index: np.ndarray) -> np.ndarray:
 
 def target_signed_distance(scene, points: np.ndarray) -> np.ndarray:
     """Exact signed distance of points (..., 3) to the target cylinder alone."""
+    from harness.world.scene import cylinder_sdf
+
     target = scene.target
     pts = np.asarray(points, dtype=float)
     d, _ = cylinder_sdf(
@@ -118,14 +83,19 @@ class MinimalFeatures(Feature):
     ----------
     clearance : float
         ε of the obstacle potential c (metres): obstacles cost from this clearance on. Use the
-        optimizer's value so the two cost features measure what the optimizer will minimise.
+        optimizer's ``collision_clearance`` so the two cost features measure what it minimises.
     target_collision_window : int
         m, the number of last straight-line configurations ``target_collision`` looks at (the goal
         configuration included); clipped to the number of waypoints.
     target_tolerance : float
-        Penetration depth (metres) into the target a sphere may have before its configuration
-        counts as colliding; the body spheres over-approximate the fingers, which close around the
-        target at every goal.
+        Penetration depth (metres) into the target a body sphere may have before its configuration
+        counts as colliding with it. The fingers straddle the target at every goal, so a looser
+        sphere model than the Panda's (whose finger spheres clear a 3 cm bottle by about 1 mm at a
+        centred grasp) may need a few millimetres here.
+    include_target : bool
+        Whether the target is an obstacle in the two cost features (``goal_obstacle_cost``,
+        ``straight_line_obstacle_cost``); match the optimizer's ``include_target``. ``elbow_room``
+        always sees the whole scene, ``target_collision`` only the target.
     """
 
     columns = (
@@ -137,37 +107,42 @@ class MinimalFeatures(Feature):
         "target_collision",
     )
 
-    def __init__(self, clearance: float = 0.05, target_collision_window: int = 8, target_tolerance: float = 0.0):
+    def __init__(self, clearance: float = 0.05, target_collision_window: int = 8,
+                 target_tolerance: float = 0.0, include_target: bool = True):
         self.clearance = clearance
         self.target_collision_window = target_collision_window
         self.target_tolerance = target_tolerance
+        self.include_target = include_target
 
     def _check_params(self) -> None:
         if not self.clearance > 0:
             raise BadInputError(f"minimal features: clearance must be positive, got {self.clearance}")
-        if int(self.target_collision_window) != self.target_collision_window or self.target_collision_window < 1:
-            raise BadInputError(
-                f"minimal features: target_collision_window must be a positive integer, "
-                f"got {self.target_collision_window}"
-            )
+        m = self.target_collision_window
+        if isinstance(m, bool) or int(m) != m or m < 1:
+            raise BadInputError(f"minimal features: target_collision_window must be a positive integer, got {m}")
         if not self.target_tolerance >= 0:
             raise BadInputError(f"minimal features: target_tolerance must be >= 0, got {self.target_tolerance}")
 
     def compute(self, context: FeatureContext) -> dict[str, np.ndarray]:
+        # numba and the world model load only when features are computed, not at plugin discovery
+        from harness.world.potential import obstacle_potential
+        from harness_plugins.features.sphere_distances import sphere_distances
+
         self._check_params()
         lines = np.asarray(context.straight_lines, dtype=float)
         G, T, n = lines.shape
-        chain = context.robot.chain
-        radius = np.asarray(chain.sphere_radius, dtype=float)
-        centres = sphere_centers_batch(chain, lines.reshape(G * T, n)).reshape(G, T, -1, 3)
-        S = centres.shape[2]
-        sdf = context.scene.signed_distance(centres.reshape(-1, 3), include_target=True).reshape(G, T, S)
-        cost = obstacle_potential(sdf - radius, self.clearance)  # (G, T, S)
+        robot, scene = context.robot, context.scene
+        radius = np.asarray(robot.chain.sphere_radius, dtype=float)
+        centres, sdf = sphere_distances(robot.chain, scene.arrays(bool(self.include_target)),
+                                        lines.reshape(G * T, n))
+        centres = centres.reshape(G, T, -1, 3)
+        cost = obstacle_potential(sdf.reshape(G, T, -1) - radius, self.clearance)  # (G, T, S)
+
+        elbow = scene.signed_distance(centres[:, -1, robot.elbow_sphere], include_target=True)
 
         m = min(int(self.target_collision_window), T)
-        tail = centres[:, T - m:]
-        target_clearance = target_signed_distance(context.scene, tail) - radius
-        collides = (target_clearance < -self.target_tolerance).any(axis=-1)  # (G, m)
+        target_clearance = target_signed_distance(scene, centres[:, T - m:]) - radius  # (G, m, S)
+        collides = (target_clearance < -self.target_tolerance).any(axis=-1)
 
         yaw_index = np.array([g.yaw_index for g in context.goal_set.goals], dtype=int)
         return {
@@ -175,7 +150,7 @@ class MinimalFeatures(Feature):
             "goal_obstacle_cost": cost[:, -1].sum(axis=-1),
             "straight_line_obstacle_cost": cost.sum(axis=(1, 2)),
             "goal_radius": goal_radius(context.goal_set.free, yaw_index),
-            "elbow_room": sdf[:, -1, context.robot.elbow_sphere],
+            "elbow_room": elbow,
             "target_collision": collides.mean(axis=1),
         }
 

@@ -1,0 +1,45 @@
+"""The fused kinematics + SDF kernel against the plain references (pinocchio, Scene.signed_distance)."""
+
+import numpy as np
+import pytest
+
+from harness.world.robot import load_robot
+from harness.world.scene import Box, Cylinder, Scene
+from harness_plugins.features.sphere_distances import sphere_centers_batch, sphere_distances
+
+
+def _quat_z(angle):
+    return (0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2))
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def configurations(panda):
+    return np.random.default_rng(3).uniform(panda.lower, panda.upper, size=(40, panda.n_dof))
+
+
+def test_batched_kinematics_matches_pinocchio(panda, configurations):
+    reference = np.stack([panda.sphere_centers(q) for q in configurations])
+    np.testing.assert_allclose(sphere_centers_batch(panda.chain, configurations), reference, atol=1e-12)
+
+
+def test_kernel_matches_the_references(panda, configurations):
+    scene = Scene(
+        table=Box(size=(0.8, 1.2, 0.2), position=(0.75, 0.0, 0.1)),
+        target=Cylinder(radius=0.03, height=0.2, position=(0.55, 0.0, 0.3)),
+        obstacles=(
+            Box(size=(0.06, 0.1, 0.3), position=(0.5, 0.25, 0.35), orientation=_quat_z(0.4)),
+            Cylinder(radius=0.04, height=0.25, position=(0.45, -0.2, 0.33),
+                     orientation=(np.sin(0.2), 0.0, 0.0, np.cos(0.2))),
+        ),
+    )
+    reference = np.stack([panda.sphere_centers(q) for q in configurations])
+    for include_target in (True, False):
+        centres, sdf = sphere_distances(panda.chain, scene.arrays(include_target), configurations)
+        np.testing.assert_allclose(centres, reference, atol=1e-12)
+        expected = scene.signed_distance(reference.reshape(-1, 3), include_target).reshape(sdf.shape)
+        np.testing.assert_allclose(sdf, expected, atol=1e-12)
