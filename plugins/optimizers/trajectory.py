@@ -62,17 +62,6 @@ def attach_endpoints(trajectory: np.ndarray, start: np.ndarray, goal: np.ndarray
     return traj
 
 
-def interpolate_dense(trajectory: np.ndarray, max_step: float) -> np.ndarray:
-    """Insert configurations so that no joint moves more than ``max_step`` between rows."""
-    traj = np.asarray(trajectory, dtype=float)
-    rows = [traj[:1]]
-    for a, b in zip(traj[:-1], traj[1:]):
-        k = max(1, int(np.ceil(np.max(np.abs(b - a)) / max_step)))
-        s = np.arange(1, k + 1)[:, None] / k
-        rows.append(a + s * (b - a))
-    return np.concatenate(rows, axis=0)
-
-
 @dataclass(frozen=True)
 class SmoothnessMetric:
     """K, A = KᵀK and A⁻¹ for ``n_waypoints`` waypoints (see the module docstring).

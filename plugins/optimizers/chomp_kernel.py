@@ -1,0 +1,398 @@
+"""Fused numba kernel for CHOMP's obstacle cost and gradient (DESIGN §5, §8).
+
+One call does, for every waypoint of a (T, n) trajectory: forward kinematics of the serial revolute
+chain (:class:`harness.world.robot.KinematicChain`), the body-sphere centres, the exact SDF of the
+scene's boxes and capped cylinders (:class:`harness.world.scene.SceneArrays`; the same formulas and
+tie-breaking as :mod:`harness.world.scene`), the three-piece potential of
+:mod:`harness.world.potential`, the arc-length weights and the curvature term, and finally the
+joint-space gradient. It returns exactly what :class:`~harness_plugins.optimizers.chomp_reference.
+ReferenceObstacleCost` returns (tested to 1e-8 relative), only about two orders of magnitude faster.
+
+Why it is fast:
+
+- no Python per waypoint or sphere, and no temporary arrays beyond a few (T, S, 3) buffers;
+- primitives whose bounding sphere is farther than ``radius + eps`` from a body sphere are skipped:
+  their potential is zero, and the minimum over the remaining primitives is the scene's minimum
+  whenever that minimum matters (c > 0);
+- the sphere Jacobians are never formed: with J_b's column k = z_k × (x_b - o_k) for the joints k
+  that move sphere b, Σ_b J_bᵀ F_b has entry k = z_k · (Σ_b x_b × F_b - o_k × Σ_b F_b), the sums
+  running over the spheres below joint k, which one sweep from the tip to the base accumulates.
+
+The workspace force uses the κ form of :mod:`harness_plugins.optimizers.arc_length` at interior
+waypoints, F_t = w_t ∇c_t - ½(c_{t+1} - c_{t-1}) ū_t - c̄_t w_t κ_t with w_t κ_t = ½(u_{t+1} - u_{t-1}),
+which is algebraically the exact gradient of the discrete arc-length functional.
+``cache=True`` keeps the compiled code on disk (``__pycache__``), so only the first process ever
+pays the compile time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from harness_plugins.optimizers.arc_length import TANGENT_EPS
+
+
+@njit(cache=True, inline="always")
+def _box_sdf(R, c, half, b, p0, p1, p2):
+    """Exact SDF of box ``b`` at (p0, p1, p2) and its world gradient (d, g0, g1, g2).
+
+    R world-from-local rotations, c centres, half half-extents (arrays of all boxes; indexing them
+    instead of slicing avoids creating array views in the innermost loop).
+    """
+    x = p0 - c[b, 0]
+    y = p1 - c[b, 1]
+    z = p2 - c[b, 2]
+    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
+    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
+    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
+    s0 = 1.0 if l0 >= 0.0 else -1.0
+    s1 = 1.0 if l1 >= 0.0 else -1.0
+    s2 = 1.0 if l2 >= 0.0 else -1.0
+    q0 = abs(l0) - half[b, 0]
+    q1 = abs(l1) - half[b, 1]
+    q2 = abs(l2) - half[b, 2]
+    o0 = max(q0, 0.0)
+    o1 = max(q1, 0.0)
+    o2 = max(q2, 0.0)
+    dout = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    if dout > 0.0:
+        g0 = s0 * o0 / dout
+        g1 = s1 * o1 / dout
+        g2 = s2 * o2 / dout
+        d = dout
+    else:
+        # deepest face, the first one on ties (np.argmax in harness.world.scene)
+        g0 = g1 = g2 = 0.0
+        if q0 >= q1 and q0 >= q2:
+            g0 = s0
+            d = q0
+        elif q1 >= q2:
+            g1 = s1
+            d = q1
+        else:
+            g2 = s2
+            d = q2
+    return (d,
+            R[b, 0, 0] * g0 + R[b, 0, 1] * g1 + R[b, 0, 2] * g2,
+            R[b, 1, 0] * g0 + R[b, 1, 1] * g1 + R[b, 1, 2] * g2,
+            R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * g2)
+
+
+@njit(cache=True, inline="always")
+def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
+    """Exact SDF of capped cylinder ``b`` (axis = local z) and its world gradient (d, g0, g1, g2)."""
+    x = p0 - c[b, 0]
+    y = p1 - c[b, 1]
+    z = p2 - c[b, 2]
+    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
+    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
+    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
+    rho = np.sqrt(l0 * l0 + l1 * l1)
+    if rho > 1e-12:
+        u0 = l0 / rho
+        u1 = l1 / rho
+    else:
+        u0 = 1.0
+        u1 = 0.0
+    sz = 1.0 if l2 >= 0.0 else -1.0
+    q0 = rho - radius[b]
+    q1 = abs(l2) - half_height[b]
+    o0 = max(q0, 0.0)
+    o1 = max(q1, 0.0)
+    dout = np.sqrt(o0 * o0 + o1 * o1)
+    if dout > 0.0:
+        gr = o0 / dout
+        gz = o1 / dout * sz
+        d = dout
+    elif q0 >= q1:
+        gr = 1.0
+        gz = 0.0
+        d = q0
+    else:
+        gr = 0.0
+        gz = sz
+        d = q1
+    g0 = gr * u0
+    g1 = gr * u1
+    return (d,
+            R[b, 0, 0] * g0 + R[b, 0, 1] * g1 + R[b, 0, 2] * gz,
+            R[b, 1, 0] * g0 + R[b, 1, 1] * g1 + R[b, 1, 2] * gz,
+            R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * gz)
+
+
+@njit(cache=True, inline="always")
+def _forward_kinematics(q, parent, placement, axis, Rw, ow, zw, t):
+    """World rotation Rw (n,3,3), origin ow[t] (n,3) and axis zw[t] (n,3) of every joint at q."""
+    n = q.shape[0]
+    M = np.empty((3, 3))
+    for k in range(n):
+        j = parent[k]
+        # M = R_parent @ placement rotation, o = R_parent @ placement translation + o_parent
+        for i in range(3):
+            if j < 0:
+                for m in range(3):
+                    M[i, m] = placement[k, i, m]
+                ow[t, k, i] = placement[k, i, 3]
+            else:
+                for m in range(3):
+                    M[i, m] = (Rw[j, i, 0] * placement[k, 0, m] + Rw[j, i, 1] * placement[k, 1, m]
+                               + Rw[j, i, 2] * placement[k, 2, m])
+                ow[t, k, i] = (Rw[j, i, 0] * placement[k, 0, 3] + Rw[j, i, 1] * placement[k, 1, 3]
+                               + Rw[j, i, 2] * placement[k, 2, 3] + ow[t, j, i])
+        a0, a1, a2 = axis[k, 0], axis[k, 1], axis[k, 2]
+        ct = np.cos(q[k])
+        st = np.sin(q[k])
+        vt = 1.0 - ct
+        # Rodrigues: rotation by q about the joint axis, in the joint frame
+        r00 = ct + a0 * a0 * vt
+        r01 = a0 * a1 * vt - a2 * st
+        r02 = a0 * a2 * vt + a1 * st
+        r10 = a1 * a0 * vt + a2 * st
+        r11 = ct + a1 * a1 * vt
+        r12 = a1 * a2 * vt - a0 * st
+        r20 = a2 * a0 * vt - a1 * st
+        r21 = a2 * a1 * vt + a0 * st
+        r22 = ct + a2 * a2 * vt
+        for i in range(3):
+            Rw[k, i, 0] = M[i, 0] * r00 + M[i, 1] * r10 + M[i, 2] * r20
+            Rw[k, i, 1] = M[i, 0] * r01 + M[i, 1] * r11 + M[i, 2] * r21
+            Rw[k, i, 2] = M[i, 0] * r02 + M[i, 1] * r12 + M[i, 2] * r22
+            zw[t, k, i] = M[i, 0] * a0 + M[i, 1] * a1 + M[i, 2] * a2
+
+
+@njit(cache=True)
+def obstacle_cost_and_gradient(
+    xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius,
+    group_center, group_radius,
+    box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, grad,
+):
+    """f_obs of trajectory ``xi`` (T, n); writes ∇f_obs into ``grad`` (T, n).
+
+    Chain arrays as in :class:`KinematicChain`, scene arrays as in :class:`SceneArrays`.
+    ``group_center`` (n,3) / ``group_radius`` (n,) bound all spheres moving with joint k (centre in
+    the joint frame); ``box_bound`` / ``cyl_bound`` are the primitives' bounding-sphere radii about
+    their centres; ``eps`` is the clearance of the potential.
+    """
+    T, n = xi.shape
+    S = sphere_radius.shape[0]
+    nb = box_half.shape[0]
+    nc = cyl_r.shape[0]
+    X = np.empty((T, S, 3))
+    C = np.zeros((T, S))
+    G = np.zeros((T, S, 3))
+    Ow = np.empty((T, n, 3))
+    Zw = np.empty((T, n, 3))
+    Rw = np.empty((n, 3, 3))
+    box_near = np.empty((n, nb), dtype=np.bool_)
+    cyl_near = np.empty((n, nc), dtype=np.bool_)
+    touched = np.zeros(S, dtype=np.bool_)
+    # ---- kinematics, distances and potentials
+    for t in range(T):
+        _forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
+        # which primitives can come within eps of any sphere of joint k's group
+        for k in range(n):
+            gc0 = Rw[k, 0, 0] * group_center[k, 0] + Rw[k, 0, 1] * group_center[k, 1] + Rw[k, 0, 2] * group_center[k, 2] + Ow[t, k, 0]
+            gc1 = Rw[k, 1, 0] * group_center[k, 0] + Rw[k, 1, 1] * group_center[k, 1] + Rw[k, 1, 2] * group_center[k, 2] + Ow[t, k, 1]
+            gc2 = Rw[k, 2, 0] * group_center[k, 0] + Rw[k, 2, 1] * group_center[k, 1] + Rw[k, 2, 2] * group_center[k, 2] + Ow[t, k, 2]
+            for b in range(nb):
+                dx = gc0 - box_p[b, 0]
+                dy = gc1 - box_p[b, 1]
+                dz = gc2 - box_p[b, 2]
+                lim = group_radius[k] + box_bound[b] + eps
+                box_near[k, b] = dx * dx + dy * dy + dz * dz <= lim * lim
+            for b in range(nc):
+                dx = gc0 - cyl_p[b, 0]
+                dy = gc1 - cyl_p[b, 1]
+                dz = gc2 - cyl_p[b, 2]
+                lim = group_radius[k] + cyl_bound[b] + eps
+                cyl_near[k, b] = dx * dx + dy * dy + dz * dz <= lim * lim
+        for s in range(S):
+            j = sphere_joint[s]
+            if j < 0:
+                # fixed to the base: it never moves, so its arc-length weight and cost are zero
+                continue
+            p0 = Rw[j, 0, 0] * sphere_offset[s, 0] + Rw[j, 0, 1] * sphere_offset[s, 1] + Rw[j, 0, 2] * sphere_offset[s, 2] + Ow[t, j, 0]
+            p1 = Rw[j, 1, 0] * sphere_offset[s, 0] + Rw[j, 1, 1] * sphere_offset[s, 1] + Rw[j, 1, 2] * sphere_offset[s, 2] + Ow[t, j, 1]
+            p2 = Rw[j, 2, 0] * sphere_offset[s, 0] + Rw[j, 2, 1] * sphere_offset[s, 1] + Rw[j, 2, 2] * sphere_offset[s, 2] + Ow[t, j, 2]
+            X[t, s, 0] = p0
+            X[t, s, 1] = p1
+            X[t, s, 2] = p2
+            reach = sphere_radius[s] + eps
+            best = np.inf
+            gb0 = gb1 = gb2 = 0.0
+            for b in range(nb):
+                if not box_near[j, b]:
+                    continue
+                dx = p0 - box_p[b, 0]
+                dy = p1 - box_p[b, 1]
+                dz = p2 - box_p[b, 2]
+                lim = box_bound[b] + reach
+                if dx * dx + dy * dy + dz * dz > lim * lim:
+                    continue
+                d, g0, g1, g2 = _box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
+                if d < best:
+                    best, gb0, gb1, gb2 = d, g0, g1, g2
+            for b in range(nc):
+                if not cyl_near[j, b]:
+                    continue
+                dx = p0 - cyl_p[b, 0]
+                dy = p1 - cyl_p[b, 1]
+                dz = p2 - cyl_p[b, 2]
+                lim = cyl_bound[b] + reach
+                if dx * dx + dy * dy + dz * dz > lim * lim:
+                    continue
+                d, g0, g1, g2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
+                if d < best:
+                    best, gb0, gb1, gb2 = d, g0, g1, g2
+            d = best - sphere_radius[s]
+            if d < 0.0:
+                C[t, s] = -d + 0.5 * eps
+                dc = -1.0
+            elif d <= eps:
+                C[t, s] = (d - eps) * (d - eps) / (2.0 * eps)
+                dc = (d - eps) / eps
+            else:
+                continue
+            touched[s] = True
+            G[t, s, 0] = dc * gb0
+            G[t, s, 1] = dc * gb1
+            G[t, s, 2] = dc * gb2
+    # ---- arc-length weights w and unit tangents u, only for spheres that ever cost something
+    W = np.zeros((T, S))
+    U = np.zeros((T, S, 3))
+    for s in range(S):
+        if not touched[s]:
+            continue
+        for t in range(T):
+            a = max(t - 1, 0)
+            b = min(t + 1, T - 1)
+            e0 = X[b, s, 0] - X[a, s, 0]
+            e1 = X[b, s, 1] - X[a, s, 1]
+            e2 = X[b, s, 2] - X[a, s, 2]
+            length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            W[t, s] = 0.5 * length
+            if length > TANGENT_EPS:
+                U[t, s, 0] = e0 / length
+                U[t, s, 1] = e1 / length
+                U[t, s, 2] = e2 / length
+    # ---- cost, workspace forces and their projection onto the joints
+    f = 0.0
+    F = np.empty(3)
+    Mj = np.empty((n, 3))   # Σ x × F below joint k
+    Pj = np.empty((n, 3))   # Σ F below joint k
+    for t in range(T):
+        for k in range(n):
+            grad[t, k] = 0.0
+            for i in range(3):
+                Mj[k, i] = 0.0
+                Pj[k, i] = 0.0
+        active = False
+        for s in range(S):
+            if not touched[s]:
+                continue
+            c = C[t, s]
+            f += c * W[t, s]
+            if t == 0:
+                # s = 0 and s = 1 both have a(s) = 0
+                c1 = C[1, s]
+                if c == 0.0 and c1 == 0.0:
+                    continue
+                for i in range(3):
+                    F[i] = W[0, s] * G[0, s, i] - 0.5 * (c * U[0, s, i] + c1 * U[1, s, i])
+            elif t == T - 1:
+                # s = T-2 and s = T-1 both have b(s) = T-1
+                c0 = C[T - 2, s]
+                if c == 0.0 and c0 == 0.0:
+                    continue
+                for i in range(3):
+                    F[i] = W[t, s] * G[t, s, i] + 0.5 * (c0 * U[T - 2, s, i] + c * U[t, s, i])
+            else:
+                cm = C[t - 1, s]
+                cp = C[t + 1, s]
+                if c == 0.0 and cm == 0.0 and cp == 0.0:
+                    continue
+                dcost = 0.5 * (cp - cm)
+                cbar = 0.5 * (cp + cm)
+                for i in range(3):
+                    ubar = 0.5 * (U[t + 1, s, i] + U[t - 1, s, i])
+                    wkappa = 0.5 * (U[t + 1, s, i] - U[t - 1, s, i])
+                    F[i] = W[t, s] * G[t, s, i] - dcost * ubar - cbar * wkappa
+            j = sphere_joint[s]
+            active = True
+            x0, x1, x2 = X[t, s, 0], X[t, s, 1], X[t, s, 2]
+            Mj[j, 0] += x1 * F[2] - x2 * F[1]
+            Mj[j, 1] += x2 * F[0] - x0 * F[2]
+            Mj[j, 2] += x0 * F[1] - x1 * F[0]
+            for i in range(3):
+                Pj[j, i] += F[i]
+        if not active:
+            continue
+        for k in range(n - 1, -1, -1):
+            o0, o1, o2 = Ow[t, k, 0], Ow[t, k, 1], Ow[t, k, 2]
+            m0 = Mj[k, 0] - (o1 * Pj[k, 2] - o2 * Pj[k, 1])
+            m1 = Mj[k, 1] - (o2 * Pj[k, 0] - o0 * Pj[k, 2])
+            m2 = Mj[k, 2] - (o0 * Pj[k, 1] - o1 * Pj[k, 0])
+            grad[t, k] = Zw[t, k, 0] * m0 + Zw[t, k, 1] * m1 + Zw[t, k, 2] * m2
+            pk = parent[k]
+            if pk >= 0:
+                for i in range(3):
+                    Mj[pk, i] += Mj[k, i]
+                    Pj[pk, i] += Pj[k, i]
+    return f
+
+
+def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding sphere (centre in the joint frame (n,3), radius (n,)) of the spheres of each joint.
+
+    The centre is the mean of the sphere centres; joints without spheres get radius -inf, so
+    nothing is ever near them.
+    """
+    n = len(chain.parent)
+    center = np.zeros((n, 3))
+    radius = np.full(n, -np.inf)
+    for k in range(n):
+        mine = chain.sphere_joint == k
+        if np.any(mine):
+            center[k] = chain.sphere_offset[mine].mean(axis=0)
+            radius[k] = np.max(np.linalg.norm(chain.sphere_offset[mine] - center[k], axis=1)
+                               + chain.sphere_radius[mine])
+    return center, radius
+
+
+class FastObstacleCost:
+    """The kernel bound to one robot and scene: ``field(xi) -> (f_obs, grad)`` like the reference.
+
+    Parameters
+    ----------
+    robot : harness.world.robot.Robot
+    scene : harness.world.scene.Scene
+    collision_clearance : float
+        ε of the obstacle potential, metres.
+    include_target : bool
+        Whether the target bottle is an obstacle.
+    """
+
+    def __init__(self, robot, scene, collision_clearance: float, include_target: bool = True):
+        chain = robot.chain
+        if np.any(chain.parent >= np.arange(len(chain.parent))):
+            raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
+        self.collision_clearance = float(collision_clearance)
+        arr = scene.arrays(include_target)
+        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        self._args = (
+            np.ascontiguousarray(chain.parent, dtype=np.int64), f64(chain.placement), f64(chain.axis),
+            np.ascontiguousarray(chain.sphere_joint, dtype=np.int64), f64(chain.sphere_offset),
+            f64(chain.sphere_radius), *map(f64, sphere_groups(chain)),
+            f64(arr.box_rotation), f64(arr.box_position), f64(arr.box_half),
+            f64(np.linalg.norm(arr.box_half, axis=1)),
+            f64(arr.cyl_rotation), f64(arr.cyl_position), f64(arr.cyl_radius), f64(arr.cyl_half_height),
+            f64(np.hypot(arr.cyl_radius, arr.cyl_half_height)),
+            self.collision_clearance,
+        )
+
+    def __call__(self, xi: np.ndarray) -> tuple[float, np.ndarray]:
+        xi = np.ascontiguousarray(xi, dtype=np.float64)
+        grad = np.empty_like(xi)
+        f = obstacle_cost_and_gradient(xi, *self._args, grad)
+        return float(f), grad
