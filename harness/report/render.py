@@ -13,21 +13,18 @@ hidden; a solid body behind a ghost shows through it).
 Three entry points:
 
 * :func:`render_scene` — arrays (RGB and pybullet's segmentation mask) for one picture;
-* :data:`render_command` — ``harness render SUITE --split NAME --situation I ...``;
+* :data:`render_command` — ``harness render SUITE --split NAME --situation I ...``
+  (:mod:`harness.report.render_cli`);
 * :func:`report_images` — the PNGs the HTML report embeds (one Fig. 7 picture per experiment and
-  the polar plot's situation with every goal coloured by its final cost).
+  the polar plot's situation with every goal coloured by its final cost;
+  :mod:`harness.report.pictures`).
 """
 
 from __future__ import annotations
 
 import io
-import json
-import os
-import sys
-import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -114,13 +111,17 @@ def body_ids(situation, n_configurations: int, n_ghosts: int = 0) -> BodyIds:
 
 
 def ghost_waypoints(trajectory: np.ndarray | None, n: int = N_GHOSTS) -> np.ndarray:
-    """``n`` evenly spaced interior waypoints of a (T, dof) trajectory (its ends are shown solid)."""
+    """``n`` evenly spaced waypoints of a (T, dof) trajectory after its start, the last one included.
+
+    The start is drawn solid already; the last waypoint shows where the optimizer ended, which for
+    Goal Set CHOMP need not be the goal it started towards.
+    """
     if trajectory is None:
         return np.zeros((0, 0))
     traj = np.asarray(trajectory, dtype=float)
-    if traj.ndim != 2 or len(traj) < 3 or n <= 0:
+    if traj.ndim != 2 or len(traj) < 2 or n <= 0:
         return traj[:0]
-    picks = np.unique(np.round(np.linspace(0, len(traj) - 1, n + 2)[1:-1]).astype(int))
+    picks = np.unique(np.round(np.linspace(0, len(traj) - 1, n + 1)[1:]).astype(int))
     return traj[picks]
 
 
@@ -268,7 +269,7 @@ def render_scene(situation, robot, configurations: Sequence[tuple[np.ndarray, Rg
     configurations : list of (q (n,), rgba or None)
         Configurations to draw solid; ``rgba`` tints the robot, ``None`` keeps its own colours.
     ghost_trajectory : (T, n) array, optional
-        :data:`N_GHOSTS` (``n_ghosts``) evenly spaced interior waypoints are drawn semi-transparent.
+        :data:`N_GHOSTS` (``n_ghosts``) waypoints (:func:`ghost_waypoints`) are drawn semi-transparent.
     width, height : int
         Image size in pixels.
     camera : Camera
@@ -304,3 +305,51 @@ def render_scene(situation, robot, configurations: Sequence[tuple[np.ndarray, Rg
     finally:
         p.disconnect(physicsClientId=client)
     return rgb, seg
+
+
+def to_png(rgb: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 image."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(rgb, dtype=np.uint8)).save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def annotate(rgb: np.ndarray, title: str, legend: Sequence[tuple[str, Rgba | None]] = (),
+             notes: Sequence[str] = ()) -> np.ndarray:
+    """Write a title, a colour legend and notes into the top-left corner of a rendered image."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(np.asarray(rgb, dtype=np.uint8))
+    draw = ImageDraw.Draw(img)
+    size = max(12, img.height // 40)
+    font = ImageFont.load_default(size=size)
+    x, y, pad = size, size // 2, size // 3
+    draw.text((x, y), title, fill=(20, 20, 20), font=font)
+    y += int(1.5 * size)
+    for label, rgba in legend:
+        if rgba is not None:
+            fill = tuple(int(round(255 * c)) for c in rgba[:3])
+            draw.rectangle([x, y + pad // 2, x + size - pad, y + size - pad // 2], fill=fill, outline=(40, 40, 40))
+        draw.text((x + size + pad, y), label, fill=(30, 30, 30), font=font)
+        y += int(1.3 * size)
+    for note in notes:
+        draw.text((x, y), note, fill=(150, 30, 20), font=font)
+        y += int(1.3 * size)
+    return np.asarray(img)
+
+
+def __getattr__(name: str):
+    # The picture builders and the CLI live in their own modules; they are reachable from here
+    # because harness.cli loads ``harness.report.render:render_command`` and the pipeline
+    # ``harness.report.render:report_images``.
+    if name == "render_command":
+        from harness.report.render_cli import render_command
+
+        return render_command
+    if name == "report_images":
+        from harness.report.pictures import report_images
+
+        return report_images
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
