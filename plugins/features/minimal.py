@@ -89,9 +89,9 @@ class MinimalFeatures(Feature):
         configuration included); clipped to the number of waypoints.
     target_tolerance : float
         Penetration depth (metres) into the target a body sphere may have before its configuration
-        counts as colliding with it. The fingers straddle the target at every goal, so a looser
-        sphere model than the Panda's (whose finger spheres clear a 3 cm bottle by about 1 mm at a
-        centred grasp) may need a few millimetres here.
+        counts as colliding with it. The fingers straddle the target at every goal; the Panda's
+        finger spheres clear a 3 cm bottle by about 1 cm there, so 0 works for it, but a coarser
+        sphere model (or a fatter bottle) may need a few millimetres here.
     include_target : bool
         Whether the target is an obstacle in the two cost features (``goal_obstacle_cost``,
         ``straight_line_obstacle_cost``); match the optimizer's ``include_target``. ``elbow_room``
