@@ -1,0 +1,563 @@
+"""Where optimizer runs execute: ``serial``, ``process`` (default) or ``dask`` (DESIGN §7).
+
+Every executor has the same contract::
+
+    with make_executor("process", workers=2) as ex:
+        for item, result in ex.run(fn, items, window=8, timeout_s=120, retries=1):
+            ...   # result is fn(item), or a RunFailure
+
+* ``items`` is consumed lazily: at most ``window`` items are in flight, so a generator may decide at
+  submission time what still needs computing.
+* Results stream back as they finish (not in input order).
+* A worker that dies while running an item (``os._exit``, SIGKILL, a segfault) costs that item one
+  attempt; after ``1 + retries`` attempts it comes back as ``RunFailure("crashed")``. The other items
+  are not affected and the pool or cluster replaces the worker.
+* An item running longer than ``timeout_s`` comes back as ``RunFailure("timeout")``; its worker is
+  killed and replaced (not retried: a hang is a property of the run).
+* An exception escaping ``fn`` comes back as ``RunFailure("error")`` with the traceback.
+
+``fn`` and the items must be picklable by reference (module-level functions). Workers run with one
+BLAS/OpenMP thread each: runs are single-threaded by design and results must not depend on the
+thread count. This module imports no numerical library at import time, so a worker sets its thread
+limits before numpy loads.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import pickle
+import signal
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Iterator
+
+log = logging.getLogger("harness.executors")
+
+THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS",
+              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+KINDS = ("serial", "process", "dask")
+_START_FAILURES_ALLOWED = 3  # consecutive worker deaths before "ready": the pool cannot start
+
+
+@dataclass(frozen=True)
+class RunFailure:
+    """An item that produced no result: ``status`` is ``crashed``, ``timeout`` or ``error``."""
+
+    status: str
+    message: str
+    attempts: int = 1
+
+
+class ExecutorError(RuntimeError):
+    """The executor itself cannot work (workers die on start-up, the scheduler is unreachable)."""
+
+
+class RunTimeout(BaseException):
+    """Raised inside a serial run when its time is up; a BaseException so ``except Exception``
+    in the run cannot swallow it."""
+
+
+def single_thread_environment() -> None:
+    """Limit BLAS/OpenMP/numba to one thread in this process (env for libraries not loaded yet,
+    threadpoolctl for the ones already loaded)."""
+    for name in THREAD_ENV:
+        os.environ[name] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)
+    except ImportError:  # pragma: no cover - threadpoolctl ships with scikit-learn
+        pass
+
+
+def _call(fn: Callable[[Any], Any], item: Any) -> Any:
+    try:
+        return fn(item)
+    except Exception:
+        return RunFailure("error", traceback.format_exc())
+
+
+class Executor:
+    """Base class: see the module docstring for the contract of :meth:`run`."""
+
+    kind = "executor"
+    workers = 1
+
+    @property
+    def default_window(self) -> int:
+        """Items in flight that keep every worker busy without queueing the whole workload."""
+        return 2 * self.workers
+
+    def run(self, fn: Callable[[Any], Any], items: Iterable[Any], window: int | None = None,
+            timeout_s: float | None = None, retries: int = 0) -> Iterator[tuple[Any, Any]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(workers={self.workers})"
+
+
+# ---------------------------------------------------------------------------------------------
+# serial
+# ---------------------------------------------------------------------------------------------
+class SerialExecutor(Executor):
+    """Runs items one after another in the calling process (for debugging).
+
+    The timeout uses ``SIGALRM`` and so applies only on the main thread of a POSIX process, and
+    only to Python code (a call stuck inside a C extension returns first). A run that kills its
+    process kills the caller: use ``process`` to survive crashes.
+    """
+
+    kind = "serial"
+
+    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:  # pragma: no cover
+            threadpool_limits = None
+        # the same thread count as in the workers, so serial and parallel results agree bit for bit
+        limits = threadpool_limits(limits=1) if threadpool_limits else None
+        try:
+            for item in items:
+                yield item, self._one(fn, item, timeout_s)
+        finally:
+            if limits is not None:
+                limits.restore_original_limits()
+
+    @staticmethod
+    def _one(fn, item, timeout_s):
+        use_alarm = (timeout_s is not None and math.isfinite(timeout_s) and hasattr(signal, "setitimer")
+                     and threading.current_thread() is threading.main_thread())
+        if not use_alarm:
+            return _call(fn, item)
+
+        def on_alarm(signum, frame):
+            raise RunTimeout()
+
+        previous = signal.signal(signal.SIGALRM, on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, float(timeout_s))
+        try:
+            return _call(fn, item)
+        except RunTimeout:
+            return RunFailure("timeout", f"the run took longer than {timeout_s:g} s and was stopped")
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+
+# ---------------------------------------------------------------------------------------------
+# process: one pipe per worker, so a crash or a timeout is attributed to exactly one item
+# ---------------------------------------------------------------------------------------------
+def _set_parent_death_signal() -> None:
+    """Linux: SIGKILL this worker when the driver dies, so a killed driver leaves no orphans."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the driver died before prctl took effect
+            os._exit(1)
+    except OSError:
+        pass
+
+
+def _worker_main(conn, parent_death_signal: bool) -> None:
+    """Worker loop: receive pickled (task id, fn, item), reply (task id, result)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
+    if parent_death_signal:
+        _set_parent_death_signal()
+    single_thread_environment()
+    conn.send_bytes(pickle.dumps(("ready", os.getpid())))
+    while True:
+        try:
+            payload = conn.recv_bytes()
+        except (EOFError, OSError):
+            return  # the driver went away
+        try:
+            task_id, fn, item = pickle.loads(payload)
+        except Exception:
+            task_id = None
+            result: Any = RunFailure("error", "cannot unpickle the task in the worker:\n" + traceback.format_exc())
+        else:
+            result = _call(fn, item)
+        try:
+            out = pickle.dumps((task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:
+            out = pickle.dumps((task_id, RunFailure("error", "cannot pickle the result:\n" + traceback.format_exc())))
+        try:
+            conn.send_bytes(out)
+        except (BrokenPipeError, OSError):
+            return
+
+
+@dataclass
+class _Task:
+    id: int
+    item: Any
+    attempts: int = 0
+
+
+class _Worker:
+    def __init__(self, ctx, index: int):
+        parent, child = ctx.Pipe(duplex=True)
+        # PDEATHSIG fires when the *thread* that forked exits: only safe from the main thread
+        pdeath = threading.current_thread() is threading.main_thread()
+        self.process = ctx.Process(target=_worker_main, args=(child, pdeath), daemon=True,
+                                   name=f"harness-worker-{index}")
+        self.process.start()
+        child.close()
+        self.conn = parent
+        self.ready = False
+        self.task: _Task | None = None
+        self.deadline = math.inf
+
+    def kill(self) -> None:
+        try:
+            self.process.kill()
+        except (OSError, ValueError):
+            pass
+        self.process.join(5)
+        self.conn.close()
+
+    def describe_exit(self) -> str:
+        self.process.join(1)
+        code = self.process.exitcode
+        if code is not None and code < 0:
+            try:
+                return f"killed by {signal.Signals(-code).name}"
+            except ValueError:
+                return f"killed by signal {-code}"
+        return f"exited with code {code}"
+
+
+class ProcessExecutor(Executor):
+    """A pool of worker processes (``spawn``), one item at a time each, on this machine.
+
+    Workers start on first use and live until :meth:`close`; anything a run caches per process
+    (robot model, compiled kernels) is therefore built once per worker, not once per run.
+    """
+
+    kind = "process"
+
+    def __init__(self, workers: int | None = None):
+        import multiprocessing
+
+        self.workers = int(workers or os.cpu_count() or 1)
+        if self.workers < 1:
+            raise ValueError("workers must be >= 1")
+        self._ctx = multiprocessing.get_context("spawn")
+        self._pool: list[_Worker] = []
+        self._started = 0
+        self._start_failures = 0
+
+    def _spawn(self) -> _Worker:
+        self._started += 1
+        w = _Worker(self._ctx, self._started)
+        self._pool.append(w)
+        return w
+
+    def _discard(self, w: _Worker) -> None:
+        w.kill()
+        self._pool.remove(w)
+
+    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+        from multiprocessing.connection import wait
+
+        window = max(1, int(window or self.default_window))
+        timeout = float(timeout_s) if timeout_s and math.isfinite(timeout_s) else math.inf
+        source = iter(items)
+        exhausted = False
+        queue: deque[_Task] = deque()  # retries first, then items taken from ``source``
+        next_id = 0
+        try:
+            while True:
+                busy = [w for w in self._pool if w.task is not None]
+                # 1. take items while the window has room (``source`` is consumed lazily)
+                while not exhausted and len(busy) + len(queue) < window:
+                    try:
+                        queue.append(_Task(next_id, next(source)))
+                        next_id += 1
+                    except StopIteration:
+                        exhausted = True
+                # 2. hand them to ready, idle workers
+                for w in list(self._pool):
+                    if not queue:
+                        break
+                    if w.ready and w.task is None:
+                        task = queue.popleft()
+                        try:
+                            w.conn.send_bytes(pickle.dumps((task.id, fn, task.item),
+                                                           protocol=pickle.HIGHEST_PROTOCOL))
+                        except OSError:  # the worker died while idle: not this item's fault
+                            queue.appendleft(task)
+                            self._discard(w)
+                            continue
+                        task.attempts += 1
+                        w.task, w.deadline = task, time.monotonic() + timeout
+                busy = [w for w in self._pool if w.task is not None]
+                starting = [w for w in self._pool if not w.ready]
+                if not busy and not starting and not queue:
+                    return
+                # 3. start workers for waiting items, up to the pool size
+                for _ in range(min(self.workers - len(self._pool), len(queue) - len(starting))):
+                    starting.append(self._spawn())
+                # 4. wait for a result, a ready message, a death or the nearest deadline
+                watched = busy + starting
+                wait_s = min((w.deadline for w in busy), default=math.inf) - time.monotonic()
+                objs = [w.conn for w in watched] + [w.process.sentinel for w in watched]
+                ready = set(wait(objs, timeout=None if math.isinf(wait_s) else max(0.0, wait_s)))
+                now = time.monotonic()
+                finished = []
+                for w in watched:
+                    outcome = self._poll(w, w.conn in ready, w.process.sentinel in ready, now, timeout, retries,
+                                         queue)
+                    if outcome is not None:
+                        finished.append(outcome)
+                yield from finished
+        finally:
+            # abandoned items (interrupt, consumer stopped early): their workers are killed so
+            # that no stale result can reach the next run()
+            for w in [w for w in self._pool if w.task is not None]:
+                self._discard(w)
+
+    def _poll(self, w: _Worker, readable: bool, dead: bool, now: float, timeout: float, retries: int,
+              retry: deque) -> tuple[Any, Any] | None:
+        if readable:
+            try:
+                message = pickle.loads(w.conn.recv_bytes())
+            except (EOFError, OSError):
+                message = None
+            if message is not None:
+                if not w.ready:
+                    w.ready = True
+                    self._start_failures = 0
+                    return None
+                task, w.task, w.deadline = w.task, None, math.inf
+                _, result = message
+                return task.item, result
+            dead = True
+        if dead or not w.process.is_alive():
+            how = w.describe_exit()
+            task = w.task
+            self._discard(w)
+            if task is None:
+                self._start_failures += 1
+                if self._start_failures >= _START_FAILURES_ALLOWED:
+                    raise ExecutorError(f"worker processes die on start-up ({how}); see their stderr above")
+                return None
+            if task.attempts <= retries:
+                log.warning("worker %s while running an item (attempt %d of %d); retrying it",
+                            how, task.attempts, retries + 1)
+                retry.appendleft(task)
+                return None
+            return task.item, RunFailure(
+                "crashed", f"the worker process {how} while running this item "
+                f"(attempt {task.attempts} of {retries + 1})", task.attempts)
+        if w.task is not None and now >= w.deadline:
+            task = w.task
+            self._discard(w)
+            return task.item, RunFailure(
+                "timeout", f"the run took longer than {timeout:g} s; its worker was stopped", task.attempts)
+        return None
+
+    def close(self) -> None:
+        for w in list(self._pool):
+            try:
+                w.conn.close()  # EOF: an idle worker exits by itself
+            except OSError:
+                pass
+        deadline = time.monotonic() + 2.0
+        for w in list(self._pool):
+            w.process.join(max(0.0, deadline - time.monotonic()))
+            if w.process.is_alive():
+                w.process.kill()
+                w.process.join(5)
+        self._pool.clear()
+
+
+# ---------------------------------------------------------------------------------------------
+# dask
+# ---------------------------------------------------------------------------------------------
+_DASK_WORKER_READY = False
+
+
+@dataclass(frozen=True)
+class _TimedOut:
+    worker: str | None
+
+
+def _dask_task(fn, item, timeout_s: float | None):
+    """Runs on a dask worker: the item in a helper thread, given up on after ``timeout_s``."""
+    global _DASK_WORKER_READY
+    if not _DASK_WORKER_READY:
+        single_thread_environment()
+        _DASK_WORKER_READY = True
+    if timeout_s is None or not math.isfinite(timeout_s):
+        return _call(fn, item)
+    box: list[Any] = []
+    thread = threading.Thread(target=lambda: box.append(_call(fn, item)), daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if box:
+        return box[0]
+    try:
+        from distributed import get_worker
+
+        address = get_worker().address
+    except Exception:  # noqa: BLE001 - no worker context (tests calling the function directly)
+        address = None
+    return _TimedOut(address)
+
+
+class DaskExecutor(Executor):
+    """Runs items on a ``distributed`` cluster: an existing scheduler, or a LocalCluster.
+
+    The LocalCluster (one single-threaded worker process per core, loopback only, no dashboard)
+    lives until :meth:`close`. Retries of crashed items are done here, so the LocalCluster is
+    started with ``allowed-failures = 0``; a remote scheduler applies its own setting first.
+    A timed-out item's worker is restarted (its nanny starts a new process).
+    """
+
+    kind = "dask"
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None):
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ImportError as exc:
+            raise ExecutorError(
+                "the dask executor needs dask[distributed]: pip install 'goalset-harness[dask]'"
+            ) from exc
+        self.cluster = None
+        self.scheduler = scheduler
+        try:
+            if scheduler:
+                self.client = Client(scheduler, timeout="30s")
+                info = self.client.scheduler_info()
+                self.workers = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+            else:
+                self.workers = int(workers or os.cpu_count() or 1)
+                with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                    self.cluster = LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, host="127.0.0.1", scheduler_port=0,
+                        silence_logs=logging.ERROR,
+                    )
+                self.client = Client(self.cluster)
+        except OSError as exc:
+            raise ExecutorError(f"cannot reach the dask scheduler {scheduler or '(local)'}: {exc}") from exc
+
+    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        window = max(1, int(window or self.default_window))
+        timeout = float(timeout_s) if timeout_s and math.isfinite(timeout_s) else None
+        source = iter(items)
+        tasks: dict[Any, _Task] = {}
+        ac = as_completed()
+
+        def submit(task: _Task) -> None:
+            task.attempts += 1
+            fut = self.client.submit(_dask_task, fn, task.item, timeout, pure=False,
+                                     key=f"harness-run-{uuid.uuid4().hex}")
+            tasks[fut] = task
+            ac.add(fut)
+
+        next_id = 0
+        exhausted = False
+        try:
+            while True:
+                while not exhausted and len(tasks) < window:
+                    try:
+                        item = next(source)
+                    except StopIteration:
+                        exhausted = True
+                        break
+                    submit(_Task(next_id, item))
+                    next_id += 1
+                if not tasks:
+                    return
+                fut = next(ac)
+                task = tasks.pop(fut)
+                if fut.status == "error":
+                    exc = fut.exception()
+                    fut.release()
+                    if isinstance(exc, KilledWorker):
+                        if task.attempts <= retries:
+                            log.warning("a dask worker died while running an item (attempt %d of %d); retrying",
+                                        task.attempts, retries + 1)
+                            submit(task)
+                            continue
+                        yield task.item, RunFailure(
+                            "crashed", f"the dask worker died while running this item "
+                            f"(attempt {task.attempts} of {retries + 1}): {exc}", task.attempts)
+                        continue
+                    yield task.item, RunFailure("error", f"{type(exc).__name__}: {exc}", task.attempts)
+                    continue
+                result = fut.result()
+                fut.release()
+                if isinstance(result, _TimedOut):
+                    self._restart([result.worker] if result.worker else [])
+                    yield task.item, RunFailure(
+                        "timeout", f"the run took longer than {timeout:g} s; its worker was restarted",
+                        task.attempts)
+                    continue
+                yield task.item, result
+        finally:
+            if tasks:
+                self.client.cancel(list(tasks))
+
+    def _restart(self, workers: list[str]) -> None:
+        if not workers:
+            return
+        try:
+            self.client.restart_workers(workers, raise_for_error=False)
+        except Exception as exc:  # noqa: BLE001 - the run's outcome is already decided
+            log.warning("could not restart dask worker %s after a timeout: %s", workers, exc)
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+    def __repr__(self) -> str:
+        where = self.scheduler or "LocalCluster"
+        return f"DaskExecutor({where}, workers={self.workers})"
+
+
+def make_executor(kind: str = "process", workers: int | None = None, scheduler: str | None = None) -> Executor:
+    """Build an executor by name: ``serial``, ``process`` (all cores by default) or ``dask``.
+
+    ``scheduler`` (``tcp://host:port``) selects an existing dask cluster; without it the dask
+    executor starts a LocalCluster of ``workers`` processes for as long as the executor lives.
+    """
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "process":
+        return ProcessExecutor(workers)
+    if kind == "dask":
+        return DaskExecutor(workers, scheduler)
+    from harness.errors import BadInputError
+    from harness.plugins import unknown_name_message
+
+    raise BadInputError(unknown_name_message("executors", kind, list(KINDS)))

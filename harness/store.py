@@ -1,0 +1,405 @@
+"""The experience store: one SQLite row per finished optimizer run plus a ``.npz`` trajectory (DESIGN §7).
+
+Layout of a cache directory::
+
+    DIR/runs-v{STORE_SCHEMA}.sqlite    the run table (WAL mode; only the driver process writes)
+    DIR/artifacts/ab/<run key>.npz     final trajectories, content-addressed by run key
+    DIR/quarantine/                    everything found damaged, set aside (never deleted)
+
+Guarantees
+----------
+* A row is committed only after its artifact is fully on disk (temp file, fsync, ``os.replace``),
+  so a killed driver leaves either a complete run or nothing: a restart recomputes only what is missing.
+* Every read verifies the artifact against the SHA-256 in its row and loads it with
+  ``allow_pickle=False``. A truncated, altered, missing or pickled artifact is moved to
+  ``quarantine/`` with its row (as JSON), the row is dropped, and the run counts as missing.
+* An unreadable database file is moved to ``quarantine/`` with a warning naming it; a fresh one starts.
+* Several processes may share one directory: writes take SQLite's write lock (``BEGIN IMMEDIATE``,
+  long ``busy_timeout``) and the first row stored for a key wins (each key is stored once).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import sqlite3
+import sys
+import time
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.errors import HarnessError
+
+log = logging.getLogger("harness.store")
+
+#: Version of the row/artifact layout; part of every run key, so a change never reuses old rows.
+STORE_SCHEMA = 1
+
+#: The run table's columns, in order (the contract of ``runs.csv``).
+RUN_COLUMNS: tuple[str, ...] = (
+    "run_key", "situation_id", "situation_key", "split", "yaw_index", "yaw", "final_yaw", "goal_q",
+    "cost", "cost_prior", "cost_obstacle", "status", "iterations", "wall_s", "collision_free",
+    "artifact", "checksum", "error", "optimizer", "optimizer_version", "init",
+)
+_REAL = {"yaw", "final_yaw", "cost", "cost_prior", "cost_obstacle", "wall_s"}
+_INT = {"yaw_index", "iterations"}
+_BOOL = {"collision_free"}
+_SQL_TYPE = {c: "REAL" if c in _REAL else "INTEGER" if c in _INT | _BOOL else "TEXT" for c in RUN_COLUMNS}
+
+#: Statuses that say something about the environment, not the run: never stored, retried next time.
+TRANSIENT_STATUSES = frozenset({"crashed", "timeout"})
+#: Statuses whose row must carry a trajectory artifact.
+_NEEDS_ARTIFACT = frozenset({"converged", "max_iterations"})
+_ARRAY_NAME = "trajectory"
+BUSY_TIMEOUT_S = 120.0
+
+
+class StoreError(HarnessError):
+    """The store cannot be used or an artifact that must exist is damaged; the message names the file."""
+
+
+def default_cache_dir() -> Path:
+    """``$HARNESS_CACHE``, else the platform's user cache directory + ``goalset-harness``.
+
+    Linux/BSD: ``$XDG_CACHE_HOME`` or ``~/.cache``; macOS: ``~/Library/Caches``; Windows:
+    ``%LOCALAPPDATA%``.
+    """
+    env = os.environ.get("HARNESS_CACHE", "").strip()
+    if env:
+        return Path(env).expanduser()
+    if sys.platform == "win32":
+        base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")
+    elif sys.platform == "darwin":
+        base = Path.home() / "Library" / "Caches"
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "goalset-harness"
+
+
+def trajectory_npz_bytes(trajectory: np.ndarray) -> bytes:
+    """Serialise a trajectory as ``.npz`` bytes that depend on the array only.
+
+    ``np.savez`` stamps the current time into the zip headers; fixing it makes the file (and its
+    checksum) identical across processes, so two drivers computing the same run agree byte for byte.
+    """
+    arr = np.ascontiguousarray(trajectory, dtype=np.float64)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        info = zipfile.ZipInfo(f"{_ARRAY_NAME}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+        with zf.open(info, "w") as f:
+            np.lib.format.write_array(f, arr, allow_pickle=False)
+    return buf.getvalue()
+
+
+def _load_npz_bytes(data: bytes) -> np.ndarray:
+    """Parse artifact bytes; raises ``ValueError`` for anything but one 2-D float64 array."""
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            if list(npz.files) != [_ARRAY_NAME]:
+                raise ValueError(f"expected one array {_ARRAY_NAME!r}, found {npz.files}")
+            arr = npz[_ARRAY_NAME]
+    except (OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"unreadable npz: {type(exc).__name__}: {exc}") from None
+    if arr.dtype != np.float64 or arr.ndim != 2:
+        raise ValueError(f"expected a 2-D float64 array, found {arr.dtype} with shape {arr.shape}")
+    return arr
+
+
+def _fsync_dir(path: Path) -> None:
+    if os.name == "nt":  # directories cannot be opened for fsync on Windows
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    """Write ``data`` to a temp file next to ``path`` and fsync it; return the temp path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    return tmp
+
+
+def _to_sql(column: str, value: Any) -> Any:
+    if value is None:
+        return None
+    if column in _REAL:
+        return float(value)  # NaN becomes NULL in SQLite; read back as NaN
+    if column in _BOOL:
+        return int(bool(value))
+    if column in _INT:
+        return int(value)
+    return str(value)
+
+
+def _from_sql(column: str, value: Any) -> Any:
+    if column in _REAL:
+        return math.nan if value is None else float(value)
+    if column in _BOOL:
+        return bool(value) if value is not None else False
+    if column in _INT:
+        return int(value) if value is not None else -1
+    return "" if value is None else value
+
+
+class Store:
+    """Run rows in SQLite and trajectories as ``.npz`` files under one directory (see module docs).
+
+    Use :meth:`open`; a ``Store`` is used from one thread of the driver process.
+    """
+
+    def __init__(self, directory: Path, connection: sqlite3.Connection):
+        self.directory = directory
+        self.db_path = directory / f"runs-v{STORE_SCHEMA}.sqlite"
+        self.quarantine_dir = directory / "quarantine"
+        self.quarantined: list[Path] = []  # what this store set aside since it was opened
+        self._db = connection
+
+    # -- opening -----------------------------------------------------------------------------
+    @classmethod
+    def open(cls, directory: str | Path) -> "Store":
+        """Open (creating if needed) the store in ``directory``; a corrupt database is set aside."""
+        directory = Path(directory).expanduser()
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"cannot create the cache directory {directory}: {exc}") from None
+        db_path = directory / f"runs-v{STORE_SCHEMA}.sqlite"
+        try:
+            connection = cls._connect(db_path)
+        except sqlite3.DatabaseError as exc:
+            moved = cls._quarantine_database(directory, db_path, exc)
+            log.warning(
+                "cache database %s is corrupt (%s); moved it to %s; the runs it held will be recomputed",
+                db_path, exc, moved,
+            )
+            try:
+                connection = cls._connect(db_path)
+            except sqlite3.DatabaseError as exc2:
+                raise StoreError(f"cannot create a cache database at {db_path}: {exc2}") from None
+            store = cls(directory, connection)
+            store.quarantined.append(moved)
+            return store
+        return cls(directory, connection)
+
+    @staticmethod
+    def _connect(db_path: Path) -> sqlite3.Connection:
+        # isolation_level=None: autocommit, so every read sees what other drivers committed and
+        # transactions are explicit (BEGIN IMMEDIATE) where they matter.
+        con = sqlite3.connect(db_path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+        try:
+            con.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
+            status = con.execute("PRAGMA quick_check").fetchone()[0]
+            if status != "ok":
+                raise sqlite3.DatabaseError(f"integrity check failed: {status}")
+            con.execute("PRAGMA journal_mode = WAL")
+            # NORMAL in WAL mode: a committed row survives a killed process; only an OS crash or
+            # power loss can roll back the last commits (never corrupt the file).
+            con.execute("PRAGMA synchronous = NORMAL")
+            columns = ", ".join(
+                f"{c} {_SQL_TYPE[c]}{' PRIMARY KEY' if c == 'run_key' else ''}" for c in RUN_COLUMNS
+            )
+            con.execute(f"CREATE TABLE IF NOT EXISTS runs ({columns}, created REAL)")
+            con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+            con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (str(STORE_SCHEMA),))
+            have = [r[1] for r in con.execute("PRAGMA table_info(runs)")]
+            if have[: len(RUN_COLUMNS)] != list(RUN_COLUMNS):
+                raise sqlite3.DatabaseError(f"unexpected runs table columns {have}")
+        except BaseException:
+            con.close()
+            raise
+        return con
+
+    @staticmethod
+    def _quarantine_database(directory: Path, db_path: Path, exc: Exception) -> Path:
+        qdir = directory / "quarantine"
+        qdir.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
+        target = qdir / f"{db_path.name}.{stamp}.{uuid.uuid4().hex[:6]}.corrupt"
+        for suffix in ("", "-wal", "-shm"):
+            src = Path(f"{db_path}{suffix}")
+            if src.exists():
+                os.replace(src, Path(f"{target}{suffix}"))
+        (Path(f"{target}.reason.txt")).write_text(f"{type(exc).__name__}: {exc}\n")
+        return target
+
+    def close(self) -> None:
+        try:
+            self._db.close()
+        except sqlite3.Error:
+            pass
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- reading -----------------------------------------------------------------------------
+    def _select(self, key: str) -> dict | None:
+        cur = self._db.execute(f"SELECT {', '.join(RUN_COLUMNS)} FROM runs WHERE run_key = ?", (key,))
+        rec = cur.fetchone()
+        if rec is None:
+            return None
+        return {c: _from_sql(c, v) for c, v in zip(RUN_COLUMNS, rec)}
+
+    def artifact_path(self, key: str) -> Path:
+        return self.directory / "artifacts" / key[:2] / f"{key}.npz"
+
+    def _check_artifact(self, row: dict) -> tuple[np.ndarray | None, str]:
+        """(trajectory, "") if the row's artifact is sound, else (None, reason)."""
+        if not row["artifact"]:
+            if row["status"] in _NEEDS_ARTIFACT:
+                return None, "missing-artifact"
+            return None, ""
+        path = self.directory / row["artifact"]
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return None, "missing-artifact"
+        except OSError as exc:
+            return None, f"unreadable-artifact ({exc})"
+        if hashlib.sha256(data).hexdigest() != row["checksum"]:
+            return None, "checksum-mismatch"
+        try:
+            return _load_npz_bytes(data), ""
+        except ValueError as exc:
+            return None, f"invalid-artifact ({exc})"
+
+    def get(self, key: str) -> dict | None:
+        """The stored row of ``key`` with its artifact verified, or ``None`` (missing or set aside)."""
+        row = self._select(key)
+        if row is None:
+            return None
+        _, problem = self._check_artifact(row)
+        if problem:
+            self._quarantine_run(row, problem)
+            return None
+        return row
+
+    def load_trajectory(self, key: str) -> np.ndarray:
+        """The verified final trajectory (T, n) of a stored run.
+
+        Raises
+        ------
+        StoreError
+            The run is not stored, has no trajectory, or its artifact is damaged (then set aside).
+        """
+        row = self._select(key)
+        if row is None:
+            raise StoreError(f"run {key} is not in the store {self.db_path}")
+        traj, problem = self._check_artifact(row)
+        if problem:
+            moved = self._quarantine_run(row, problem)
+            raise StoreError(
+                f"the trajectory artifact {self.directory / row['artifact']} of run {key} is damaged "
+                f"({problem}); it was moved to {moved} and the run must be recomputed"
+            )
+        if traj is None:
+            raise StoreError(f"run {key} (status {row['status']}) has no trajectory")
+        return traj
+
+    def __contains__(self, key: str) -> bool:
+        return self._select(key) is not None
+
+    def __len__(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+    def keys(self) -> list[str]:
+        return [r[0] for r in self._db.execute("SELECT run_key FROM runs ORDER BY run_key")]
+
+    # -- writing -----------------------------------------------------------------------------
+    def put(self, row: dict, trajectory: np.ndarray | None) -> None:
+        """Store a finished run; the first row stored for a key wins (see :meth:`commit`)."""
+        self.commit(row, trajectory)
+
+    def commit(self, row: dict, trajectory: np.ndarray | None, replace: bool = False) -> dict:
+        """Store a finished run and return the row now in the store for its key.
+
+        The artifact goes to disk (temp file, fsync, rename) inside the write transaction, before
+        the row commits. Unless ``replace``, a key another process stored first is left untouched
+        and that process's row is returned. Rows with a transient status (crashed, timeout) are
+        not stored: they are retried next time.
+        """
+        missing = [c for c in RUN_COLUMNS if c not in row and c not in ("artifact", "checksum")]
+        if missing:
+            raise ValueError(f"run row lacks columns {missing}")
+        row = {c: row.get(c, "") for c in RUN_COLUMNS}
+        key = row["run_key"]
+        if row["status"] in TRANSIENT_STATUSES:
+            return row
+        tmp = None
+        if trajectory is not None:
+            data = trajectory_npz_bytes(trajectory)
+            row["artifact"] = self.artifact_path(key).relative_to(self.directory).as_posix()
+            row["checksum"] = hashlib.sha256(data).hexdigest()
+            tmp = _write_atomic(self.artifact_path(key), data)
+        else:
+            row["artifact"], row["checksum"] = "", ""
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                if not replace:
+                    existing = self._select(key)
+                    if existing is not None:
+                        self._db.execute("ROLLBACK")
+                        return existing
+                if tmp is not None:
+                    os.replace(tmp, self.artifact_path(key))
+                    tmp = None
+                    _fsync_dir(self.artifact_path(key).parent)
+                placeholders = ", ".join("?" for _ in RUN_COLUMNS)
+                self._db.execute(
+                    f"INSERT OR REPLACE INTO runs ({', '.join(RUN_COLUMNS)}, created) VALUES ({placeholders}, ?)",
+                    [_to_sql(c, row[c]) for c in RUN_COLUMNS] + [time.time()],
+                )
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        finally:
+            if tmp is not None:
+                tmp.unlink(missing_ok=True)
+        return {c: _from_sql(c, _to_sql(c, row[c])) for c in RUN_COLUMNS}
+
+    # -- quarantine --------------------------------------------------------------------------
+    def _quarantine_run(self, row: dict, reason: str) -> Path:
+        """Move a damaged run's artifact and row to ``quarantine/``, drop the row, log it."""
+        self.quarantine_dir.mkdir(parents=True, exist_ok=True)
+        key = row["run_key"]
+        tag = reason.split(" ")[0]
+        stamp = f"{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}.{uuid.uuid4().hex[:6]}"
+        base = self.quarantine_dir / f"{key}.{tag}.{stamp}"
+        src = self.directory / row["artifact"] if row["artifact"] else None
+        moved = base.with_name(base.name + ".row.json")
+        if src is not None and src.exists():
+            moved = base.with_name(base.name + ".npz")
+            os.replace(src, moved)
+        base.with_name(base.name + ".row.json").write_text(json.dumps({"reason": reason, "row": row}, indent=1))
+        # only the row that was checked: another driver may have stored a sound one meanwhile
+        self._db.execute("DELETE FROM runs WHERE run_key = ? AND checksum = ?", (key, row["checksum"]))
+        log.warning(
+            "run %s: %s artifact %s; set aside in %s, the run will be recomputed",
+            key[:12], reason, src or "(none)", moved,
+        )
+        self.quarantined.append(moved)
+        return moved

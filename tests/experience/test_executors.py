@@ -1,0 +1,64 @@
+"""Executors: same results for any kind, worker count and order; lazy bounded submission."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from harness.errors import BadInputError
+from harness.executors import RunFailure, make_executor
+
+
+def _results(kind, items, workers=None, **kw):
+    import harness_test_fakes as fakes
+
+    with make_executor(kind, workers=workers) as ex:
+        return {item["value"]: result for item, result in ex.run(fakes.task, items, timeout_s=60, **kw)}
+
+
+def test_every_executor_gives_identical_results_in_any_order(fake_site):
+    items = [{"value": v} for v in range(24)]
+    reference = _results("serial", items)
+    for kind, workers in (("process", 1), ("process", 2), ("dask", 2)):
+        shuffled = items[:]
+        random.Random(workers).shuffle(shuffled)
+        got = _results(kind, shuffled, workers)
+        assert {v: r["digest"] for v, r in got.items()} == {v: r["digest"] for v, r in reference.items()}
+        # workers are single-threaded and reused across items (warm-up once per worker)
+        assert {r["threads"] for r in got.values()} == {"1"}
+        assert len({r["pid"] for r in got.values()}) <= workers
+
+
+def test_items_are_consumed_lazily_within_the_window(fake_site):
+    import harness_test_fakes as fakes
+
+    pulled = []
+
+    def items():
+        for v in range(20):
+            pulled.append(v)
+            yield {"value": v, "sleep": 0.01}
+
+    with make_executor("process", workers=2) as ex:
+        seen = 0
+        for _, result in ex.run(fakes.task, items(), window=3, timeout_s=60):
+            seen += 1
+            # never more than `window` items taken beyond those already returned
+            assert len(pulled) <= seen + 3
+        assert seen == 20
+
+
+def test_an_exception_in_the_task_is_an_error_value(fake_site):
+    import harness_test_fakes as fakes
+
+    for kind in ("serial", "process"):
+        with make_executor(kind, workers=1) as ex:
+            [(item, result)] = list(ex.run(fakes.raising_task, [7], timeout_s=60))
+        assert isinstance(result, RunFailure) and result.status == "error"
+        assert "KeyError" in result.message and "task 7 raised" in result.message
+
+
+def test_unknown_executor_names_the_known_ones():
+    with pytest.raises(BadInputError, match="(?i)did you mean 'process'"):
+        make_executor("proces")
