@@ -1,0 +1,154 @@
+"""``report.html``: one self-contained page (DESIGN §6) — tables, the figures embedded as base64
+PNG, the suite that produced it and the versions of everything involved. No external resource is
+referenced, so the file can be mailed, archived or opened offline."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import platform
+from importlib import metadata
+from typing import Any, Mapping, Sequence
+
+from harness.evaluation import ExperimentResult
+
+DISTRIBUTIONS = ("goalset-harness", "numpy", "scipy", "pandas", "scikit-learn", "torch", "matplotlib", "pin",
+                 "pybullet", "python-fcl", "numba", "pydantic", "pluggy", "click")
+
+CAPTIONS = {
+    "fig9_left.png": "Fig. 9 (left): loss over the minimum cost per method; solid bars are the data-efficient "
+                     "variants, transparent bars the vanilla ones, grey bars baselines; error bars are seeded "
+                     "bootstrap 95 % intervals of the mean.",
+    "fig9_right.png": "Fig. 9 (right): mean cost of the goal the method picks among n evenly spaced goals, "
+                      "against the true minimum among them.",
+    "fig8_similarity.png": "Fig. 8: loss over min against how different training is from test, learners vs "
+                           "the random collision-free goal.",
+    "fig4_polar.png": "Fig. 4: final cost of the optimizer started from each goal of one test situation, as a "
+                      "function of the goal's yaw; best goal green star, worst red.",
+    "fig6_truncation.png": "Fig. 6: actual vs predicted cost without and with truncation, and the validation "
+                           "loss against the truncation threshold.",
+}
+
+STYLE = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:2rem auto;max-width:1200px;
+color:#222;padding:0 1rem}
+h1{margin-bottom:.2rem}.meta{color:#555}
+table{border-collapse:collapse;margin:.8rem 0;font-size:.9rem}
+th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:right}th{background:#f2f2f2}
+td.l,th.l{text-align:left}tr.baseline td{color:#555}
+figure{margin:1.2rem 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;font-size:.9rem}
+pre{background:#f7f7f7;border:1px solid #ddd;padding:.8rem;overflow:auto;font-size:.85rem}
+.note{color:#8a5a00}
+"""
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for dist in DISTRIBUTIONS:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def _e(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _num(value: Any, digits: int = 2) -> str:
+    return "–" if value is None else f"{value:.{digits}f}" if isinstance(value, float) else _e(value)
+
+
+def _rows_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    head = ("<tr><th class='l'>method</th><th class='l'>variant</th><th>loss over min % (mean)</th>"
+            "<th>median</th><th>95 % CI</th><th>best goal</th><th>collision free</th><th>n</th><th>failed</th>"
+            "<th>excluded</th><th class='l'>hyper-parameters</th><th>fit s</th><th>choose ms</th></tr>")
+    body = []
+    for r in rows:
+        loss = r["loss_over_min_pct"]
+        ci = loss.get("ci95")
+        hp = ", ".join(f"{k}={v}" for k, v in sorted(r["hyperparameters"].items())) or "–"
+        cls = " class='baseline'" if r["variant"] is None else ""
+        body.append(
+            f"<tr{cls}><td class='l'>{_e(r['method'])}</td><td class='l'>{_e(r['variant'] or '–')}</td>"
+            f"<td>{_num(loss['mean'])}</td><td>{_num(loss['median'])}</td>"
+            f"<td>{'–' if not ci else f'[{ci[0]:.2f}, {ci[1]:.2f}]'}</td>"
+            f"<td>{_num(r['best_goal_rate'])}</td><td>{_num(r['collision_free_rate'])}</td>"
+            f"<td>{r['n_test_situations']}</td><td>{r.get('failed_choices', 0)}</td>"
+            f"<td>{r.get('excluded_situations', 0)}</td><td class='l'>{_e(hp)}</td>"
+            f"<td>{_num(r['fit_s'], 3)}</td><td>{_num(r['choose_ms'], 3)}</td></tr>"
+        )
+    return f"<table>{head}{''.join(body)}</table>"
+
+
+def _curves(result: ExperimentResult) -> str:
+    parts = []
+    for m in result.methods:
+        if not m.validation_curve:
+            continue
+        cells = "".join(
+            f"<tr><td class='l'>{_e(json.dumps(e['params'], sort_keys=True, default=str))}</td>"
+            f"<td>{_num(e['loss_over_min_pct'])}</td><td>{e.get('n_situations', '–')}</td></tr>"
+            for e in m.validation_curve
+        )
+        parts.append(f"<details><summary>validation search: {_e(m.label)} — chose "
+                     f"{_e(json.dumps(m.hyperparameters, sort_keys=True, default=str))}</summary>"
+                     f"<table><tr><th class='l'>parameters</th><th>validation loss over min %</th><th>n</th></tr>"
+                     f"{cells}</table></details>")
+    return "".join(parts)
+
+
+def _image(name: str, png: bytes, caption: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return (f"<figure id='{_e(name)}'><img alt='{_e(name)}' src='data:image/png;base64,{data}'>"
+            f"<figcaption>{_e(caption)} <code>figures/{_e(name)}</code></figcaption></figure>")
+
+
+def render_html(board: Mapping[str, Any], experiments: Sequence[ExperimentResult], suite_yaml: str,
+                description: str, images: Mapping[str, bytes], notes: Sequence[str] = ()) -> str:
+    """The report page as a string."""
+    ds = board["dataset"]
+    splits = ", ".join(f"{_e(k)}: {v}" for k, v in ds["situations"].items())
+    by_name = {e.name: e for e in experiments}
+    sections = []
+    for exp in board["experiments"]:
+        title = _e(exp["name"]) + (f" <small>(similarity {_e(exp['similarity'])})</small>"
+                                   if exp.get("similarity") is not None else "")
+        result = by_name.get(exp["name"])
+        exp_notes = list(result.notes) if result is not None else []
+        excluded = max((r.get("excluded_situations", 0) for r in exp["rows"]), default=0)
+        if excluded:
+            exp_notes.append(f"{excluded} test situation(s) had no successful goal run and are excluded "
+                             "from every row (kept in choices.csv with excluded=true).")
+        failed = sum(r.get("failed_choices", 0) for r in exp["rows"])
+        if failed:
+            exp_notes.append(f"{failed} chosen run(s) failed; each is scored as its situation's worst goal.")
+        sections.append(
+            f"<h2 id='exp-{_e(exp['name'])}'>Experiment {title}</h2>{_rows_table(exp['rows'])}"
+            + "".join(f"<p class='note'>{_e(n)}</p>" for n in exp_notes)
+            + (_curves(result) if result is not None else "")
+        )
+    figures = [_image(n, png, CAPTIONS.get(n, n)) for n, png in images.items()]
+    vers = "".join(f"<tr><td class='l'>{_e(k)}</td><td class='l'>{_e(v)}</td></tr>" for k, v in versions().items())
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{_e(board['suite'])} — goalset-harness report</title>
+<style>{STYLE}</style></head><body>
+<h1>{_e(board['suite'])}</h1>
+<p class="meta">{_e(description)}</p>
+<p class="meta">goalset-harness {_e(board['harness_version'])} · git {_e(board['git'])} · created {_e(board['created'])}</p>
+<p>Situations — {splits}. Optimizer runs: {ds['optimizer_runs']} ({ds['cached_runs']} from the cache),
+{ds['wall_s']:.1f} s wall time.</p>
+<p>Loss over min = 100 (U<sub>chosen</sub> − U<sub>min</sub>) / U<sub>min</sub> per test situation, U<sub>min</sub>
+the best final cost over every goal of the situation; lower is better. Rows are sorted by the mean.</p>
+{''.join(f"<p class='note'>{_e(n)}</p>" for n in notes)}
+{''.join(sections)}
+<h2>Figures</h2>
+{''.join(figures) if figures else '<p>No figure: this suite produces none of their data.</p>'}
+<h2>Suite</h2>
+<pre>{_e(suite_yaml)}</pre>
+<h2>Versions</h2>
+<table>{vers}</table>
+</body></html>
+"""

@@ -1,0 +1,118 @@
+"""Write a run directory (DESIGN §6): leaderboards, tables, figures, report, OMPL log."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import pandas as pd
+
+from harness.evaluation import ExperimentResult
+from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
+
+
+def _atomic_write(path: Path, data: bytes | str) -> None:
+    """Write through a temp file and rename, so a reader never sees a half-written output."""
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def choices_frame(experiments: Sequence[ExperimentResult]) -> pd.DataFrame:
+    """``choices.csv``: one row per (experiment, method, variant, test situation)."""
+    parts = []
+    for e in experiments:
+        for m in e.methods:
+            c = m.choices.copy()
+            c.insert(0, "variant", m.variant or "")
+            c.insert(0, "method", m.method)
+            c.insert(0, "experiment", e.name)
+            parts.append(c)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=["experiment", "method", "variant"])
+
+
+def _csv(frame: pd.DataFrame) -> str:
+    return frame.to_csv(index=False, lineterminator="\n")
+
+
+def _polar_situation(suite) -> str | None:
+    if not suite.experiments:
+        return None
+    return f"{suite.experiments[0].test}/{suite.report.polar_situation}"
+
+
+def _setup_lines(suite) -> list[str]:
+    opt = suite.optimizer
+    return [f"robot {suite.robot}",
+            f"optimizer {opt.plugin} {json.dumps(opt.params, sort_keys=True, default=str)}",
+            f"goal set: {suite.task.goal_set.yaw_samples} yaw samples"]
+
+
+def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[ExperimentResult], runs: pd.DataFrame,
+                  features: pd.DataFrame | None, dataset: dict, figures: bool = True,
+                  extra_images: dict[str, bytes] | None = None) -> dict:
+    """Write every output of DESIGN §6 into ``out_dir`` and return the leaderboard dict.
+
+    Files: ``leaderboard.json`` (schema 1, validated), ``leaderboard.md``, ``leaderboard.csv``,
+    ``choices.csv``, ``runs.csv``, ``features.csv`` (when given), ``report.html`` (self-contained),
+    ``figures/*.png`` (those whose data exists, plus ``extra_images``), ``ompl.log`` (and
+    ``ompl/<experiment>.log`` for a multi-experiment suite). ``figures=False`` or the suite's
+    ``report.figures: false`` skips the paper's figures (extra images are still written).
+    """
+    from harness.report.html import render_html
+    from harness.report.ompl import ompl_logs
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = suite.report
+    board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
+    _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
+    _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
+    _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))
+    _atomic_write(out / "choices.csv", _csv(choices_frame(experiments)))
+    _atomic_write(out / "runs.csv", _csv(runs if runs is not None else pd.DataFrame()))
+    if features is not None:
+        _atomic_write(out / "features.csv", _csv(features))
+
+    images: dict[str, bytes] = {}
+    if figures and report.figures:
+        from harness.report.figures import render_figures
+
+        images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
+    for name, png in (extra_images or {}).items():
+        images[name if name.endswith(".png") else f"{name}.png"] = png
+    if images:
+        (out / "figures").mkdir(exist_ok=True)
+        for name, png in images.items():
+            _atomic_write(out / "figures" / Path(name).name, png)
+
+    try:
+        suite_yaml = Path(suite_path).read_text("utf-8")
+    except OSError as exc:
+        suite_yaml = f"# could not read {suite_path}: {exc}"
+    _atomic_write(out / "report.html", render_html(board, experiments, suite_yaml, suite.description, images))
+
+    logs = ompl_logs(experiments, suite_name=suite.name, setup=_setup_lines(suite), seed=report.seed,
+                     time_limit_s=suite.execution.timeout_s, created=board["created"])
+    _atomic_write(out / "ompl.log", "".join(logs.values()))
+    if len(logs) > 1:
+        (out / "ompl").mkdir(exist_ok=True)
+        for name, text in logs.items():
+            _atomic_write(out / "ompl" / f"{name}.log", text)
+    return board
+
+
+def read_leaderboard(path: str | Path) -> Mapping[str, Any]:
+    """Load and validate a ``leaderboard.json``."""
+    from harness.report.compare import load_leaderboard
+
+    return load_leaderboard(path)
