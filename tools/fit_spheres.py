@@ -81,10 +81,12 @@ def fit_link(hull: LinkHull, budget: int, rng: np.random.Generator) -> tuple[np.
 
 
 def ignore_pairs(robot: Robot, rng: np.random.Generator) -> list[list[str]]:
-    from harness.world.collision import RobotGeometry
+    from harness.world.collision import CollisionChecker
+    from harness.world.scene import Box, Cylinder, Scene
 
-    geo = RobotGeometry(robot)
     links = list(robot.collision_links)
+    far = Scene(Box((0.1, 0.1, 0.1), (50.0, 0.0, 0.0)), Cylinder(0.1, 0.1, (-50.0, 0.0, 0.0)))
+    checker = CollisionChecker(robot, far, self_pairs=list(itertools.combinations(links, 2)))
     pairs = set()
     # adjacent: the two links' frames hang off the same joint or off a parent/child joint pair
     joint_of = {l: robot.model.frames[robot.model.getFrameId(l)].parentJoint for l in links}
@@ -92,12 +94,12 @@ def ignore_pairs(robot: Robot, rng: np.random.Generator) -> list[list[str]]:
         ja, jb = joint_of[a], joint_of[b]
         if ja == jb or robot.model.parents[ja] == jb or robot.model.parents[jb] == ja:
             pairs.add(tuple(sorted((a, b))))
-    for a, b in geo.self_contacts(robot.nominal):
+    for a, b in checker.self_collisions(robot.nominal):
         pairs.add(tuple(sorted((a, b))))
     counts: dict[tuple[str, str], int] = {}
     for _ in range(N_RANDOM_CONFIGS):
         q = robot.lower + (robot.upper - robot.lower) * rng.random(robot.n_dof)
-        for a, b in geo.self_contacts(q):
+        for a, b in checker.self_collisions(q):
             key = tuple(sorted((a, b)))
             counts[key] = counts.get(key, 0) + 1
     for key, c in counts.items():

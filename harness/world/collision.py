@@ -5,23 +5,26 @@ primitives are ``fcl.Box`` and ``fcl.Cylinder``. The sphere model of :mod:`harne
 is what the optimizer sees; this module is the judge: it filters goal configurations and decides
 whether a final trajectory is collision free.
 
-Checks start with a broad phase in numpy: each link's bounding sphere against the scene's SDF (and
-against the other links' bounding spheres for self-collision), so fcl only sees pairs that can touch.
+Broad phase (numpy, vectorised over configurations): the link's collision spheres grown by a
+per-link margin contain the link's hull (the margin is the largest distance of a hull point outside
+the spheres, measured on the hull's vertices and dense surface samples, plus 2 mm). A link whose
+grown spheres clear every primitive (exact SDF) or every sphere of another link cannot touch it, so
+fcl's narrow phase only sees pairs that can.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import fcl
 import numpy as np
 
 from harness.world.meshes import link_hulls
-from harness.world.scene import (
-    Box, Cylinder, Scene, SceneArrays, arrays_signed_distance_and_gradient, primitives_to_arrays,
-)
+from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf, primitives_to_arrays
 
 _REQ = fcl.CollisionRequest()
+MARGIN_SAFETY = 0.002
 
 
 def _convex(vertices: np.ndarray, faces: np.ndarray) -> fcl.Convex:
@@ -38,8 +41,26 @@ def _collide(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
     return fcl.collide(a, b, _REQ, fcl.CollisionResult()) > 0
 
 
+@functools.lru_cache(maxsize=8)
+def _sphere_margins(robot) -> np.ndarray:
+    """Per collision link: how far the hull reaches outside the link's spheres, plus a safety."""
+    hulls = link_hulls(robot.urdf_path)
+    rng = np.random.default_rng(0)
+    links = np.array(robot.sphere_link)
+    out = []
+    for link in robot.collision_links:
+        h = hulls[link]
+        pts = np.vstack([h.vertices, h.surface_samples(20000, rng)])
+        m = links == link
+        if not m.any():
+            raise ValueError(f"{robot.name}: collision link {link!r} has no spheres")
+        gap = np.linalg.norm(pts[:, None, :] - robot.sphere_center_local[m][None], axis=2) - robot.sphere_radius[m]
+        out.append(max(0.0, float(gap.min(axis=1).max())) + MARGIN_SAFETY)
+    return np.array(out)
+
+
 class RobotGeometry:
-    """fcl objects of a robot's link hulls, posed by :meth:`update`."""
+    """fcl objects of a robot's link hulls, and the sphere bounds of the broad phase."""
 
     def __init__(self, robot):
         self.robot = robot
@@ -49,52 +70,49 @@ class RobotGeometry:
             raise ValueError(f"{robot.name}: links without collision meshes: {missing}")
         self.links = list(robot.collision_links)
         self.objects = [fcl.CollisionObject(_convex(hulls[l].vertices, hulls[l].faces)) for l in self.links]
-        # bounding sphere of each hull, about its vertex centroid (broad phase)
-        self.bound_center = np.array([hulls[l].vertices.mean(0) for l in self.links])
-        self.bound_radius = np.array([
-            np.linalg.norm(hulls[l].vertices - c, axis=1).max() for l, c in zip(self.links, self.bound_center)
-        ])
+        index = {l: k for k, l in enumerate(self.links)}
+        # spheres grouped by link (stable), so per-link reductions are one np.minimum.reduceat
+        keep = sorted((i for i, l in enumerate(robot.sphere_link) if l in index), key=lambda i: index[robot.sphere_link[i]])
+        self.sphere_link = np.array([index[robot.sphere_link[i]] for i in keep])   # (S,) link index
+        self.sphere_local = robot.sphere_center_local[keep]
+        self.sphere_bound = robot.sphere_radius[keep] + _sphere_margins(robot)[self.sphere_link]
+        self.link_start = np.searchsorted(self.sphere_link, np.arange(len(self.links)))
         ignore = robot.self_collision_ignore
         self.self_pairs = [
             (i, j) for i, j in itertools.combinations(range(len(self.links)), 2)
             if tuple(sorted((self.links[i], self.links[j]))) not in ignore
         ]
-        self._fids = [robot.model.getFrameId(l) for l in self.links]
+        frames = [robot.model.frames[robot.model.getFrameId(l)] for l in self.links]
+        self._link_joint = np.array([f.parentJoint - 1 for f in frames])   # -1: fixed to the base
+        self._link_place = np.stack([f.placement.homogeneous for f in frames])
 
-    def poses(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (L,3,3) and positions (L,3) of the collision links."""
-        import pinocchio as pin
+    def poses(self, Q) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (T,L,3,3) and positions (T,L,3) of the collision links for every row of
+        ``Q`` (T,n), from the chain arrays (vectorised over rows; agrees with pinocchio)."""
+        ch = self.robot.chain
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        n_t = len(Q)
+        joint = np.empty((ch.parent.size + 1, n_t, 4, 4))
+        joint[0] = np.eye(4)                            # slot 0: the base
+        for i in range(ch.parent.size):
+            a = ch.axis[i]
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            s, c = np.sin(Q[:, i])[:, None, None], np.cos(Q[:, i])[:, None, None]
+            rot = np.zeros((n_t, 4, 4))
+            rot[:, :3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+            rot[:, 3, 3] = 1.0
+            joint[i + 1] = joint[ch.parent[i] + 1] @ ch.placement[i] @ rot
+        M = (joint[self._link_joint + 1] @ self._link_place[:, None]).transpose(1, 0, 2, 3)
+        return M[..., :3, :3], M[..., :3, 3]
 
-        r = self.robot
-        r._fk(q)
-        R = np.empty((len(self.links), 3, 3))
-        p = np.empty((len(self.links), 3))
-        for k, fid in enumerate(self._fids):
-            M = pin.updateFramePlacement(r.model, r.data, fid)
-            R[k], p[k] = M.rotation, M.translation
-        return R, p
+    def sphere_centers(self, R: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """World centres (T,S,3) of the broad-phase spheres from link poses (T,L,...)."""
+        return np.einsum("tsij,sj->tsi", R[:, self.sphere_link], self.sphere_local) + P[:, self.sphere_link]
 
-    def update(self, R: np.ndarray, p: np.ndarray, which=None) -> np.ndarray:
-        """Pose the fcl objects (only ``which`` if given); returns world bounding-sphere centres."""
-        for k in range(len(self.links)) if which is None else which:
-            self.objects[k].setTransform(fcl.Transform(R[k], p[k]))
-        return np.einsum("lij,lj->li", R, self.bound_center) + p
-
-    def self_contacts(self, q, pairs=None) -> list[tuple[str, str]]:
-        """Link pairs (all non-ignored pairs, or ``pairs``) whose hulls intersect at ``q``."""
-        R, p = self.poses(q)
-        centers = self.update(R, p)
-        pairs = self.self_pairs if pairs is None else pairs
-        out = []
-        for i, j in pairs:
-            if np.linalg.norm(centers[i] - centers[j]) > self.bound_radius[i] + self.bound_radius[j]:
-                continue
-            if _collide(self.objects[i], self.objects[j]):
-                out.append((self.links[i], self.links[j]))
-        return out
-
-    def all_pairs(self) -> list[tuple[int, int]]:
-        return list(itertools.combinations(range(len(self.links)), 2))
+    def place(self, R: np.ndarray, P: np.ndarray, which) -> None:
+        """Pose the fcl objects of the links ``which`` (R (L,3,3), P (L,3) of one configuration)."""
+        for k in which:
+            self.objects[k].setTransform(fcl.Transform(R[k], P[k]))
 
 
 class CollisionChecker:
@@ -104,70 +122,133 @@ class CollisionChecker:
     ----------
     robot : harness.world.robot.Robot
     scene : harness.world.scene.Scene
+    self_pairs : list of (str, str), optional
+        Link pairs checked for self-collision; default: every pair the robot does not ignore.
     """
 
-    def __init__(self, robot, scene: Scene):
+    def __init__(self, robot, scene: Scene, self_pairs=None):
         self.robot = robot
         self.scene = scene
-        self.geometry = RobotGeometry(robot)
+        g = self.geometry = RobotGeometry(robot)
         self.prims = list(scene.primitives)
         self.names = [p.name for p in self.prims]
         self.scene_objects = [_primitive_object(p) for p in self.prims]
         self._target = self.names.index("target")
-        self._arrays = [primitives_to_arrays([p]) for p in self.prims]
+        boxes = [k for k, p in enumerate(self.prims) if isinstance(p, Box)]
+        cyls = [k for k, p in enumerate(self.prims) if isinstance(p, Cylinder)]
+        self._box_arrays = primitives_to_arrays([self.prims[k] for k in boxes])
+        self._cyl_arrays = primitives_to_arrays([self.prims[k] for k in cyls])
+        self._prim_order = np.array(boxes + cyls)        # row of _prim_distances -> primitive index
+        if self_pairs is None:
+            pairs = g.self_pairs
+        else:
+            idx = {l: k for k, l in enumerate(g.links)}
+            pairs = [tuple(sorted((idx[a], idx[b]))) for a, b in self_pairs]
+        self._pairs = list(pairs)
+        # sphere pairs of each link pair, flattened, for the self-collision broad phase
+        si, sj, owner = [], [], []
+        for n, (a, b) in enumerate(self._pairs):
+            ia, ib = np.nonzero(g.sphere_link == a)[0], np.nonzero(g.sphere_link == b)[0]
+            si.append(np.repeat(ia, len(ib)))
+            sj.append(np.tile(ib, len(ia)))
+            owner.append(np.full(len(ia) * len(ib), n))
+        cat = lambda x: np.concatenate(x) if x else np.zeros(0, dtype=int)  # noqa: E731
+        self._si, self._sj, self._owner = cat(si), cat(sj), cat(owner)
+        self._pair_start = np.searchsorted(self._owner, np.arange(len(self._pairs)))
+        self._bound_ij = g.sphere_bound[self._si] + g.sphere_bound[self._sj]
 
-    # --------------------------------------------------------------------- internals
-    def _near(self, centers: np.ndarray, include_target: bool, margin: float = 0.0) -> list[tuple[int, int]]:
-        """(link, primitive) pairs whose bounding sphere comes within ``margin`` of the primitive."""
-        g = self.geometry
-        pairs = []
-        for k in range(len(self.prims)):
-            if k == self._target and not include_target:
-                continue
-            d = _primitive_sdf(self._arrays[k], centers)
-            for l in np.nonzero(d <= g.bound_radius + margin)[0]:
-                pairs.append((int(l), k))
-        return pairs
+    # --------------------------------------------------------------------- broad phase
+    def _prim_distances(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of every primitive (rows, in primitive order) at ``points`` (N,3)."""
+        rows = []
+        a, b = self._box_arrays, self._cyl_arrays
+        if len(a.box_half):
+            rows.append(box_sdf(a.box_rotation, a.box_position, a.box_half, points)[0])
+        if len(b.cyl_radius):
+            rows.append(cylinder_sdf(b.cyl_rotation, b.cyl_position, b.cyl_radius, b.cyl_half_height, points)[0])
+        d = np.concatenate(rows, axis=0)
+        out = np.empty_like(d)
+        out[self._prim_order] = d
+        return out
 
-    def _contacts(self, q, include_target=True, first=False) -> tuple[set[int], bool]:
+    def _broad(self, Q, include_target: bool, self_collision: bool):
+        """Link poses and candidate pairs for rows of Q: scene (P,T,L) and self (T,pairs)."""
         g = self.geometry
-        R, p = g.poses(q)
-        centers = np.einsum("lij,lj->li", R, g.bound_center) + p
-        pairs = self._near(centers, include_target)
-        g.update(R, p, sorted({l for l, _ in pairs}))
-        hit: set[int] = set()
-        for l, k in pairs:
-            if k in hit:
+        R, P = g.poses(Q)
+        centers = g.sphere_centers(R, P)                                  # (T,S,3)
+        T, S = centers.shape[:2]
+        clear = self._prim_distances(centers.reshape(-1, 3)).reshape(-1, T, S) - g.sphere_bound
+        near_scene = np.minimum.reduceat(clear, g.link_start, axis=2) <= 0.0      # (P,T,L)
+        if not include_target:
+            near_scene[self._target] = False
+        near_self = np.zeros((T, len(self._pairs)), dtype=bool)
+        if self_collision and len(self._si):
+            diff = centers[:, self._si] - centers[:, self._sj]
+            gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij      # (T, sphere pairs)
+            near_self = np.minimum.reduceat(gap, self._pair_start, axis=1) <= 0.0
+        return R, P, near_scene, near_self
+
+    def _narrow(self, R, P, near_scene, near_self, first: bool) -> tuple[list[int], list[tuple[str, str]]]:
+        """fcl on the candidates of one configuration: hit primitive indices, hit link pairs."""
+        g = self.geometry
+        ks, ls = np.nonzero(near_scene)
+        pairs = [self._pairs[n] for n in np.nonzero(near_self)[0]]
+        needed = set(ls.tolist()) | {i for pr in pairs for i in pr}
+        g.place(R, P, sorted(needed))
+        hits: list[int] = []
+        for k, l in zip(ks, ls):
+            if k in hits:
                 continue
             if _collide(g.objects[l], self.scene_objects[k]):
-                hit.add(k)
+                hits.append(int(k))
+                if first:
+                    return hits, []
+        self_hits = []
+        for i, j in pairs:
+            if _collide(g.objects[i], g.objects[j]):
+                self_hits.append((g.links[i], g.links[j]))
                 if first:
                     break
-        return hit, bool(hit)
+        return hits, self_hits
 
     # --------------------------------------------------------------------- queries
     def colliding_objects(self, q) -> list[str]:
         """Names of the scene primitives (``table``, ``target``, ``obstacle_i``) any link touches."""
-        hit, _ = self._contacts(q)
-        return [self.names[k] for k in sorted(hit)]
+        R, P, ns, nself = self._broad(q, True, False)
+        hits, _ = self._narrow(R[0], P[0], ns[:, 0], nself[0], first=False)
+        return [self.names[k] for k in sorted(hits)]
 
     def self_collisions(self, q) -> list[tuple[str, str]]:
         """Non-ignored link pairs in contact at ``q``."""
-        return self.geometry.self_contacts(q)
+        R, P, ns, nself = self._broad(q, True, True)
+        return self._narrow(R[0], P[0], np.zeros_like(ns[:, 0]), nself[0], first=False)[1]
 
     def in_collision(self, q, include_target: bool = True, self_collision: bool = True) -> bool:
         """True if any link touches the scene (the target only if ``include_target``) or, with
         ``self_collision``, a non-ignored pair of links touch."""
-        if self._contacts(q, include_target, first=True)[1]:
-            return True
-        return bool(self_collision and self.geometry.self_contacts(q))
+        return self.first_collision(np.atleast_2d(q), include_target, self_collision) == 0
+
+    def first_collision(self, configurations, include_target: bool = True, self_collision: bool = True) -> int:
+        """Index of the first colliding row of ``configurations`` (T,n), or -1 if none collides."""
+        R, P, ns, nself = self._broad(configurations, include_target, self_collision)
+        for t in np.nonzero(ns.any(axis=(0, 2)) | nself.any(axis=1))[0]:
+            hits, self_hits = self._narrow(R[t], P[t], ns[:, t], nself[t], first=True)
+            if hits or self_hits:
+                return int(t)
+        return -1
+
+    def trajectory_collision_free(self, trajectory, max_step: float = 0.02, include_target: bool = True,
+                                  self_collision: bool = True) -> bool:
+        """True if the piecewise-linear joint path through ``trajectory`` (T,n) is collision free,
+        checked at configurations no more than ``max_step`` rad apart in any joint."""
+        return self.first_collision(densify(trajectory, max_step), include_target, self_collision) < 0
 
     def min_distance(self, q, include_target: bool = True) -> float:
         """Smallest signed distance between any link hull and any scene primitive, m
         (negative: penetration depth, as fcl's signed distance reports it)."""
         g = self.geometry
-        R, p = g.poses(q)
-        g.update(R, p)
+        R, P = g.poses(q)
+        g.place(R[0], P[0], range(len(g.links)))
         req = fcl.DistanceRequest(enable_signed_distance=True)
         best = np.inf
         for k, obj in enumerate(self.scene_objects):
@@ -176,15 +257,6 @@ class CollisionChecker:
             for lo in g.objects:
                 best = min(best, fcl.distance(lo, obj, req, fcl.DistanceResult()))
         return float(best)
-
-    def trajectory_collision_free(self, trajectory, max_step: float = 0.02, include_target: bool = True,
-                                  self_collision: bool = True) -> bool:
-        """True if the piecewise-linear joint path through ``trajectory`` (T,n) is collision free,
-        checked at configurations no more than ``max_step`` rad apart in any joint."""
-        for q in densify(trajectory, max_step):
-            if self.in_collision(q, include_target, self_collision):
-                return False
-        return True
 
 
 def densify(trajectory, max_step: float) -> np.ndarray:
@@ -196,11 +268,7 @@ def densify(trajectory, max_step: float) -> np.ndarray:
     rows = [traj[:1]]
     for a, b in zip(traj[:-1], traj[1:]):
         m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
-        t = np.arange(1, m + 1)[:, None] / m
+        t = np.arange(1, m)[:, None] / m
         rows.append(a + t * (b - a))
+        rows.append(b[None])            # exactly, not a + 1·(b - a)
     return np.vstack(rows)
-
-
-def _primitive_sdf(arr: SceneArrays, points: np.ndarray) -> np.ndarray:
-    """Signed distance of the single primitive held in ``arr`` at points (N,3)."""
-    return arrays_signed_distance_and_gradient(arr, points)[0]

@@ -1,0 +1,209 @@
+"""The goal set of the bottle task: a side grasp's Workspace Goal Region, discretised in yaw.
+
+Paper §3 (the bottle can be grasped from any side) and DESIGN §5 (Goal Set CHOMP's constraint
+h(ξ[n]) = 0). The grasp frame sits on the bottle axis at the grasp height, its approach axis
+(grasp-frame z) horizontal and pointing at the axis, its fingers closing horizontally; the yaw
+ψ of the approach about the vertical bottle axis is free. For sample k of K, ψ_k = 2πk/K, and
+
+    z(ψ) = (cos ψ, sin ψ, 0)        approach, towards the axis
+    x    = e_z                      (or -e_z: the hand turned over is the same grasp)
+    y    = z × x                    finger closing direction, horizontal
+
+The region's residual is h(q) = [p(q) - c; z(q)·e_z; y(q)·e_z] ∈ R^5, zero exactly on the region.
+Each sample's goal configuration comes from damped least-squares IK (:mod:`harness.world.ik`)
+with deterministic restarts; goals that are unreachable or collide (python-fcl) are dropped with
+the reason recorded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness.errors import SceneError
+from harness.world.collision import CollisionChecker
+from harness.world.ik import solve_ik
+
+E_Z = np.array([0.0, 0.0, 1.0])
+RESIDUAL_TOL = 1e-4
+IK_TOL = 1e-6
+
+
+def yaw_samples(n_yaw: int) -> np.ndarray:
+    """ψ_k = 2πk/K, k = 0..K-1."""
+    if n_yaw < 1:
+        raise ValueError(f"the goal set needs at least one yaw sample, got {n_yaw}")
+    return 2.0 * np.pi * np.arange(n_yaw) / n_yaw
+
+
+@dataclass(frozen=True)
+class GraspRegion:
+    """Workspace Goal Region of a side grasp; yaw about the (vertical) bottle axis free.
+
+    Attributes
+    ----------
+    center : (3,) array
+        Grasp point on the bottle axis (world frame).
+    frame : str
+        The robot frame constrained to the region (the robot's grasp frame).
+    """
+
+    center: np.ndarray
+    frame: str
+
+    def pose(self, yaw: float, flip: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp-frame target pose (R (3,3), p (3,)) at ``yaw``; ``flip`` turns the hand over
+        (x = -e_z), which satisfies the same residual."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        z = np.array([c, s, 0.0])
+        x = -E_Z if flip else E_Z
+        y = np.cross(z, x)
+        return np.column_stack([x, y, z]), np.asarray(self.center, dtype=float).copy()
+
+    def residual(self, robot, q) -> np.ndarray:
+        """h(q) = [p - c (3); z·e_z; y·e_z], (5,)."""
+        R, p = robot.frame_pose(q, self.frame)
+        return np.concatenate([p - self.center, [R[2, 2], R[2, 1]]])
+
+    def jacobian(self, robot, q) -> np.ndarray:
+        """dh/dq, (5,n): rows J_v, and (a × e_z)ᵀ J_ω for a = z, y (since da/dq = ω × a)."""
+        R, _ = robot.frame_pose(q, self.frame)
+        J = robot.frame_jacobian(q, self.frame)
+        Jw = J[3:]
+        return np.vstack([J[:3], np.cross(R[:, 2], E_Z) @ Jw, np.cross(R[:, 1], E_Z) @ Jw])
+
+    def yaw_of(self, robot, q) -> float:
+        """Yaw ψ ∈ [0, 2π) of the approach direction at ``q`` (its horizontal part)."""
+        R, _ = robot.frame_pose(q, self.frame)
+        return float(np.mod(np.arctan2(R[1, 2], R[0, 2]), 2.0 * np.pi))
+
+
+def grasp_region_for(situation_or_scene, grasp_height: float, robot) -> GraspRegion:
+    """The grasp region of a situation's (or scene's) target: on its axis, ``grasp_height`` above
+    its centre. Accepts a Situation, a Scene, or a situation dict (``Situation.to_dict``)."""
+    target = situation_or_scene["target"] if isinstance(situation_or_scene, dict) else situation_or_scene.target
+    if isinstance(target, dict):
+        position, orientation = target["position"], target.get("orientation", (0.0, 0.0, 0.0, 1.0))
+    else:
+        position, orientation = target.position, target.orientation
+    from scipy.spatial.transform import Rotation
+
+    axis = Rotation.from_quat(orientation).as_matrix()[:, 2]
+    return GraspRegion(center=np.asarray(position, dtype=float) + grasp_height * axis, frame=robot.grasp_frame)
+
+
+@dataclass(frozen=True)
+class Goal:
+    yaw_index: int
+    yaw: float
+    q: np.ndarray
+
+
+@dataclass
+class GoalSet:
+    """The kept goals of one situation (``yaw_index`` ascending) and why the others were dropped."""
+
+    region: GraspRegion
+    n_yaw: int
+    goals: list[Goal]
+    free: np.ndarray                       # bool (n_yaw,), collision-free IK exists at that yaw
+    dropped: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def yaws(self) -> np.ndarray:
+        return yaw_samples(self.n_yaw)
+
+    def configurations(self) -> np.ndarray:
+        """Goal configurations stacked, (G, n)."""
+        return np.array([g.q for g in self.goals])
+
+
+def _collision_reason(checker: CollisionChecker, q) -> str | None:
+    hit = checker.colliding_objects(q)
+    if hit:
+        # the table and the clutter before the target: those are the reasons a user can act on
+        order = sorted(hit, key=lambda n: (n == "target", n))
+        return f"collision:{order[0]}"
+    if checker.self_collisions(q):
+        return "self_collision"
+    return None
+
+
+def ik_seeds(robot, start, yaw_index: int, ik_restarts: int, seed: int) -> np.ndarray:
+    """Deterministic IK starting points: the start, the robot's nominal configuration, then
+    uniform samples within the joint limits from SeedSequence((seed, yaw_index))."""
+    seeds = [np.asarray(start, dtype=float), robot.nominal]
+    n_random = max(0, ik_restarts - 2)
+    if n_random:
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(yaw_index)]))
+        seeds.extend(rng.uniform(robot.lower, robot.upper, size=(n_random, robot.n_dof)))
+    return np.array(seeds[:ik_restarts])
+
+
+def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds) -> tuple[np.ndarray | None, str]:
+    """A collision-free IK solution at ``yaw`` from the first seed that gives one, or the reason
+    there is none (the first collision met, else ``unreachable``)."""
+    reason = None
+    for q0 in seeds:
+        # both hand orientations satisfy h; try first the one the seed's hand is nearer to
+        R0, _ = robot.frame_pose(q0, region.frame)
+        near = bool(R0[2, 0] < 0.0)
+        for flip in (near, not near):
+            R, p = region.pose(yaw, flip=flip)
+            res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL)
+            if not res.success or np.linalg.norm(region.residual(robot, res.q)) >= RESIDUAL_TOL:
+                continue
+            why = _collision_reason(checker, res.q)
+            if why is None:
+                return res.q, "ok"
+            reason = reason or why
+    return None, reason or "unreachable"
+
+
+def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0.0,
+                   ik_restarts: int = 6, seed: int = 0) -> GoalSet:
+    """Discretise the side-grasp region of ``scene.target`` into ``n_yaw`` yaws and solve IK.
+
+    Parameters
+    ----------
+    robot, scene
+        The world model.
+    start : (n,) array
+        The situation's start configuration (the first IK seed, so goals stay near it).
+    n_yaw : int
+        K, the number of yaw samples ψ_k = 2πk/K.
+    grasp_height : float
+        Grasp point above the bottle's centre, m.
+    ik_restarts : int
+        IK attempts per yaw (start, nominal, then random; see :func:`ik_seeds`).
+    seed : int
+        Seed of the random restarts.
+    """
+    region = grasp_region_for(scene, grasp_height, robot)
+    checker = CollisionChecker(robot, scene)
+    goals: list[Goal] = []
+    dropped: dict[int, str] = {}
+    free = np.zeros(n_yaw, dtype=bool)
+    for k, yaw in enumerate(yaw_samples(n_yaw)):
+        q, why = solve_goal(robot, region, checker, float(yaw), ik_seeds(robot, start, k, ik_restarts, seed))
+        if q is None:
+            dropped[k] = why
+        else:
+            free[k] = True
+            goals.append(Goal(k, float(yaw), q))
+    return GoalSet(region=region, n_yaw=n_yaw, goals=goals, free=free, dropped=dropped)
+
+
+def require_goals(goal_set: GoalSet, situation) -> GoalSet:
+    """Raise :class:`SceneError` naming the split and situation if every goal was dropped."""
+    if not goal_set.goals:
+        reasons: dict[str, int] = {}
+        for r in goal_set.dropped.values():
+            reasons[r] = reasons.get(r, 0) + 1
+        detail = ", ".join(f"{n} {r}" for r, n in sorted(reasons.items()))
+        raise SceneError(
+            f"split {situation.split!r}, situation {situation.index}: every one of the {goal_set.n_yaw} "
+            f"goals was dropped ({detail}); move the target or the clutter, or loosen the split's ranges"
+        )
+    return goal_set

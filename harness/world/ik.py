@@ -1,0 +1,69 @@
+"""Inverse kinematics of a frame pose by damped least squares (Levenberg-Marquardt) on pinocchio.
+
+The error is the 6-D twist ``log6(oMf^-1 · oMdes)`` of the current frame pose against the
+target, the step ``dq = -J^T (J J^T + λ I)^-1 e`` with ``J = d e / d q = -Jlog6 · J_local`` (the pinocchio
+"inverse geometry" recipe, Carpentier et al.), and joint limits are enforced by projection.
+An attempt that stops improving gives up early, so unreachable targets cost little.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+LOCAL = pin.ReferenceFrame.LOCAL
+
+
+@dataclass(frozen=True)
+class IKResult:
+    q: np.ndarray
+    error: float       # norm of the final 6-D pose error
+    iterations: int
+    success: bool
+
+
+def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, frame: str | None = None,
+             tol: float = 1e-6, max_iterations: int = 150, damping: float = 1e-4,
+             max_step: float = 0.5, stall_window: int = 15) -> IKResult:
+    """Solve ``frame(q) = (R_target, p_target)`` from ``q0`` within the joint limits.
+
+    Parameters
+    ----------
+    tol : float
+        Success when the pose error (metres / radians, 6-D norm) is below this.
+    damping : float
+        λ of the damped least-squares step.
+    max_step : float
+        Largest joint change of one step, rad (keeps the linearisation honest far from the goal).
+    stall_window : int
+        Give up if the error has not shrunk by 1 % over this many iterations.
+    """
+    model, data = robot.model, robot.data
+    fid = robot._grasp_fid if frame is None else robot.model.getFrameId(frame)
+    oMdes = pin.SE3(np.asarray(R_target, dtype=float), np.asarray(p_target, dtype=float))
+    q = np.clip(np.asarray(q0, dtype=float), robot.lower, robot.upper)
+    history: list[float] = []
+    eye6 = np.eye(6)
+    err_norm = np.inf
+    for it in range(max_iterations):
+        pin.forwardKinematics(model, data, q)
+        oMf = pin.updateFramePlacement(model, data, fid)
+        fMd = oMf.actInv(oMdes)
+        err = pin.log6(fMd).vector
+        err_norm = float(np.linalg.norm(err))
+        if err_norm < tol:
+            return IKResult(q, err_norm, it, True)
+        history.append(err_norm)
+        if len(history) > stall_window and err_norm > 0.99 * history[-stall_window - 1]:
+            break
+        pin.computeJointJacobians(model, data, q)
+        # d err / d q (the sign convention of pinocchio's inverse-geometry example)
+        J = -pin.Jlog6(fMd.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
+        dq = -J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
+        step = np.abs(dq).max()
+        if step > max_step:
+            dq *= max_step / step
+        q = np.clip(q + dq, robot.lower, robot.upper)
+    return IKResult(q, err_norm, len(history), False)
