@@ -346,6 +346,8 @@ class Store:
         key = row["run_key"]
         if row["status"] in TRANSIENT_STATUSES:
             return row
+        if trajectory is None and row["status"] in _NEEDS_ARTIFACT:
+            raise ValueError(f"run {key}: status {row['status']!r} needs its trajectory")
         tmp = None
         if trajectory is not None:
             data = trajectory_npz_bytes(trajectory)
