@@ -35,3 +35,16 @@ def test_minimal_features_one_situation(benchmark, context):
     features.compute(context)  # compile (numba cache) outside the timing
     out = benchmark(features.compute, context)
     assert np.isfinite(out["straight_line_obstacle_cost"]).all()
+
+
+def test_feature_rows_one_situation(benchmark, context):
+    """The whole per-situation step of the pipeline: straight lines, plugin, checks, DataFrame."""
+    from harness.features import compute_situation_features
+    from harness.world.situations import Situation
+
+    scene = context.scene
+    situation = Situation("train", 0, "panda", tuple(context.robot.nominal), scene.table, scene.target,
+                          scene.obstacles)
+    plugins = [("minimal", MinimalFeatures())]
+    frame = benchmark(compute_situation_features, situation, context.robot, scene, context.goal_set, plugins, 64)
+    assert len(frame) == len(context.goal_set.goals)
