@@ -46,6 +46,7 @@ GHOST_RGBA: Rgba = (0.45, 0.70, 1.00, 0.40)  # alpha = opacity of the composited
 
 TINT_STRENGTH = 0.65  # share of the tint in a tinted link's colour; the rest keeps the link's shading
 N_GHOSTS = 4
+LAYER_SHIFT = 1e-4  # m, depth step between overlaid robots, against z-fighting (see build_world)
 
 
 @dataclass(frozen=True)
@@ -75,12 +76,12 @@ class Camera:
         return list(p.computeProjectionMatrixFOV(self.fov_deg, width / height, self.near, self.far))
 
 
-DEFAULT_CAMERA = Camera(eye=(1.85, -1.65, 1.55), target=(0.50, 0.0, 0.36), fov_deg=40.0)
-"""The fixed camera of every picture: beyond the table's front-right corner, 2.44 m from the point
-(0.5, 0, 0.36) it looks at (above the bottle's sampling area), seen 29 degrees from above and
-51 degrees to the robot's right of its forward (+x) axis, 40 degree vertical field of view. It frames
-the suite default table (0.8 x 1.2 x 0.2 m, centred at (0.75, 0, 0.1)), every bottle position the
-default split can sample and the arm's reach above the table."""
+DEFAULT_CAMERA = Camera(eye=(1.30, -1.80, 1.60), target=(0.50, 0.0, 0.40), fov_deg=40.0)
+"""The fixed camera of every picture: beyond the table's front-right corner, 2.31 m from the point
+(0.5, 0, 0.4) it looks at (above the bottle's sampling area), seen 31 degrees from above and
+66 degrees to the robot's right of its forward (+x) axis, 40 degree vertical field of view. It
+frames the suite's default table (0.8 x 1.2 x 0.2 m centred at (0.75, 0, 0.1)), every bottle
+position the default splits sample and the arm's reach above the table."""
 
 
 @dataclass(frozen=True)
@@ -196,15 +197,20 @@ def _joint_map(p, client: int, body: int, robot) -> tuple[list[int], dict[int, f
 def _tint(p, client: int, body: int, rgba: Rgba, strength: float = TINT_STRENGTH) -> None:
     tint = np.asarray(rgba, dtype=float)
     for shape in p.getVisualShapeData(body, physicsClientId=client):
+        if shape[1] == -1:
+            # Every robot's base sits at the origin: coincident meshes of different colours would
+            # z-fight into speckles, so the base keeps its own colour on every robot.
+            continue
         base = np.asarray(shape[7], dtype=float)
         colour = (1.0 - strength) * base + strength * tint
         colour[3] = 1.0  # opacity is composited afterwards; TinyRenderer ignores alpha
         p.changeVisualShape(body, shape[1], rgbaColor=colour.tolist(), physicsClientId=client)
 
 
-def _robot_body(p, client: int, robot, q, rgba: Rgba | None) -> int:
-    body = p.loadURDF(robot.urdf_path, basePosition=[0, 0, 0], useFixedBase=True,
-                      flags=p.URDF_USE_MATERIAL_COLORS_FROM_MTL | p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES, physicsClientId=client)
+def _robot_body(p, client: int, robot, q, rgba: Rgba | None, base=(0.0, 0.0, 0.0)) -> int:
+    body = p.loadURDF(robot.urdf_path, basePosition=[float(x) for x in base], useFixedBase=True,
+                      flags=p.URDF_USE_MATERIAL_COLORS_FROM_MTL | p.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+                      physicsClientId=client)
     set_configuration(p, client, body, robot, q)
     if rgba is not None:
         _tint(p, client, body, rgba)
@@ -224,7 +230,7 @@ def set_configuration(p, client: int, body: int, robot, q) -> None:
 
 
 def build_world(p, client: int, situation, robot, configurations: Sequence[tuple[np.ndarray, Rgba | None]],
-                ghosts: np.ndarray | None = None) -> BodyIds:
+                ghosts: np.ndarray | None = None, camera: Camera = DEFAULT_CAMERA) -> BodyIds:
     """Create the scene, the floor, the robots and the ghosts in ``client``; return their ids."""
     colours = {"table": TABLE_RGBA, "target": TARGET_RGBA}
     prims = _primitives(situation)
@@ -234,8 +240,17 @@ def build_world(p, client: int, situation, robot, configurations: Sequence[tuple
                                physicsClientId=client)
     floor = p.createMultiBody(baseMass=0.0, baseVisualShapeIndex=fvis, basePosition=[0.5, 0.0, -0.0051],
                               physicsClientId=client)
-    robots = tuple(_robot_body(p, client, robot, q, rgba) for q, rgba in configurations)
-    ghost_ids = tuple(_robot_body(p, client, robot, q, GHOST_RGBA) for q in (ghosts if ghosts is not None else []))
+    # Links of two configurations often coincide (the base, the same first joints, a trajectory's
+    # last waypoint on its goal); identical depths would z-fight into speckles. Each configuration
+    # is moved LAYER_SHIFT further towards the camera than the one before, along the viewing
+    # direction (invisible in the picture, under 2 mm for a whole goal set), so a later one covers
+    # an earlier one; the ghosts are moved away from the camera, behind every solid robot.
+    towards = np.asarray(camera.eye, dtype=float) - np.asarray(camera.target, dtype=float)
+    towards /= np.linalg.norm(towards)
+    robots = tuple(_robot_body(p, client, robot, q, rgba, LAYER_SHIFT * i * towards)
+                   for i, (q, rgba) in enumerate(configurations))
+    ghost_ids = tuple(_robot_body(p, client, robot, q, GHOST_RGBA, -2.5 * LAYER_SHIFT * towards)
+                      for q in (ghosts if ghosts is not None else []))
     got = BodyIds(primitives=ids, floor=floor, robots=robots, ghosts=ghost_ids)
     expected = body_ids(situation, len(robots), len(ghost_ids))
     if got != expected:  # body_ids() documents the numbering; never let it drift silently
@@ -291,7 +306,7 @@ def render_scene(situation, robot, configurations: Sequence[tuple[np.ndarray, Rg
     if client < 0:
         raise RuntimeError("pybullet could not start a DIRECT client")
     try:
-        ids = build_world(p, client, situation, robot, configurations, ghosts if len(ghosts) else None)
+        ids = build_world(p, client, situation, robot, configurations, ghosts if len(ghosts) else None, camera)
         rgb, seg = _snapshot(p, client, width, height, camera)
         if ids.ghosts:
             mask = np.isin(seg, ids.ghosts)

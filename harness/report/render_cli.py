@@ -169,7 +169,7 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
         raise BadInputError("pybullet could not open its GUI window on this display")
     try:
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
-        ids = build_world(p, client, situation, robot, picture.configurations)
+        ids = build_world(p, client, situation, robot, picture.configurations, camera=camera)
         view = np.asarray(camera.eye) - np.asarray(camera.target)
         dist = float(np.linalg.norm(view))
         p.resetDebugVisualizerCamera(
