@@ -28,7 +28,17 @@ CAPTIONS = {
                       "function of the goal's yaw; best goal green star, worst red.",
     "fig6_truncation.png": "Fig. 6: actual vs predicted cost without and with truncation, and the validation "
                            "loss against the truncation threshold.",
+    "fig4_scene.png": "Fig. 4 (left): the situation of the polar plot, every goal coloured by its final cost.",
 }
+
+
+def caption(name: str) -> str:
+    if name in CAPTIONS:
+        return CAPTIONS[name]
+    if name.startswith("fig7_"):
+        return (f"Fig. 7 ({name[5:-4]}): a test situation with the median loss of the best method, its chosen "
+                "goal beside the best goal and the chosen run's trajectory.")
+    return name
 
 STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:2rem auto;max-width:1200px;
@@ -130,7 +140,7 @@ def render_html(board: Mapping[str, Any], experiments: Sequence[ExperimentResult
             + "".join(f"<p class='note'>{_e(n)}</p>" for n in exp_notes)
             + (_curves(result) if result is not None else "")
         )
-    figures = [_image(n, png, CAPTIONS.get(n, n)) for n, png in images.items()]
+    figures = [_image(n, png, caption(n)) for n, png in images.items()]
     vers = "".join(f"<tr><td class='l'>{_e(k)}</td><td class='l'>{_e(v)}</td></tr>" for k, v in versions().items())
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{_e(board['suite'])} — goalset-harness report</title>

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from harness.api import Choice, GoalTable, Learner
-from harness.evaluation import MethodRun, evaluate_experiment
+from harness.evaluation import MethodRun
 from harness.suite import Suite
 
 N_GOALS = 8

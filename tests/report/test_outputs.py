@@ -18,15 +18,18 @@ from harness.report.leaderboard import validate_leaderboard
 from report_synthetic import make_suite, runs_table
 
 SCHEMA = Path(harness.__file__).parent / "schemas" / "leaderboard.schema.json"
+DATASET = {"situations": {"train": 12, "validation": 6, "test": 8}, "optimizer_runs": 208, "cached_runs": 8,
+           "wall_s": 3.5}
 ALL_FIGURES = {"fig9_left.png", "fig9_right.png", "fig8_similarity.png", "fig4_polar.png", "fig6_truncation.png"}
 
 
-@pytest.fixture
-def written(tmp_path, tables, main_experiment, dataset):
-    suite, suite_path = make_suite(tmp_path)
+@pytest.fixture(scope="module")
+def written(tmp_path_factory, tables, main_experiment):
+    tmp = tmp_path_factory.mktemp("written")
+    suite, suite_path = make_suite(tmp)
     runs = runs_table(tables["train"], tables["validation"], tables["test"])
-    out = tmp_path / "run"
-    board = write_outputs(out, suite, suite_path, [main_experiment], runs, None, dataset)
+    out = tmp / "run"
+    board = write_outputs(out, suite, suite_path, [main_experiment], runs, None, DATASET)
     return out, board, main_experiment
 
 

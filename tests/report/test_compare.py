@@ -1,0 +1,162 @@
+"""``harness compare``: direction-aware, tolerance-aware regression tracking (issue 8 item 3).
+
+Exercised through click's CliRunner on the real command: 0 nothing regressed, 1 a regression,
+2 unreadable or non-leaderboard input.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from harness.report.compare import (
+    DEFAULT_TOLERANCES,
+    Tolerance,
+    compare_command,
+    compare_leaderboards,
+    parse_tolerance,
+)
+from harness.report.leaderboard import validate_leaderboard
+
+
+def row(method, variant, mean, best=0.4, cf=0.95, median=None):
+    return {"method": method, "variant": variant,
+            "loss_over_min_pct": {"mean": mean, "median": mean / 2 if median is None else median,
+                                  "ci95": [0.8 * mean, 1.2 * mean]},
+            "best_goal_rate": best, "collision_free_rate": cf, "n_test_situations": 108,
+            "hyperparameters": {}, "fit_s": 0.4, "choose_ms": 0.2, "failed_choices": 0}
+
+
+@pytest.fixture
+def base():
+    board = {
+        "schema": 1, "suite": "fig9-main", "harness_version": "0.1.0", "git": "abc1234",
+        "created": "2024-05-01T12:00:00Z",
+        "dataset": {"situations": {"train": 90, "validation": 30, "test": 108}, "optimizer_runs": 2531,
+                    "cached_runs": 0, "wall_s": 61.2},
+        "experiments": [{"name": "main", "rows": [
+            row("ioc", "data_efficient", 7.9), row("ioc", "vanilla", 12.0), row("random", None, 60.0, best=0.1)]}],
+    }
+    validate_leaderboard(board)
+    return board
+
+
+def run(tmp_path, base, new, *args):
+    (tmp_path / "base.json").write_text(json.dumps(base))
+    (tmp_path / "new.json").write_text(json.dumps(new) if not isinstance(new, str) else new)
+    return CliRunner().invoke(compare_command, [str(tmp_path / "base.json"), str(tmp_path / "new.json"), *args])
+
+
+def edit(board, method, variant, path, value):
+    new = copy.deepcopy(board)
+    for r in new["experiments"][0]["rows"]:
+        if (r["method"], r["variant"]) == (method, variant):
+            target = r
+            for p in path[:-1]:
+                target = target[p]
+            target[path[-1]] = value
+    return new
+
+
+def test_a_leaderboard_against_itself_exits_0(tmp_path, base):
+    res = run(tmp_path, base, base)
+    assert res.exit_code == 0, res.output
+    assert "nothing regressed" in res.output
+
+
+def test_written_leaderboard_against_itself_exits_0(tmp_path, main_experiment, dataset):
+    from harness.report.leaderboard import build_leaderboard
+
+    board = build_leaderboard("synthetic", [main_experiment], dataset, n_boot=100, seed=0)
+    assert run(tmp_path, board, board).exit_code == 0
+
+
+def test_loss_worse_beyond_tolerance_exits_1(tmp_path, base):
+    new = edit(base, "ioc", "data_efficient", ("loss_over_min_pct", "mean"), 7.9 + 2.5)
+    res = run(tmp_path, base, new)
+    assert res.exit_code == 1, res.output
+    assert "REGRESSION" in res.output and "main: ioc (data_efficient)" in res.output
+    assert "7.9 -> 10.4" in res.output
+
+
+def test_within_tolerance_and_improvements_exit_0(tmp_path, base):
+    new = edit(base, "ioc", "data_efficient", ("loss_over_min_pct", "mean"), 7.9 + 1.5)  # < 2 points
+    new = edit(new, "ioc", "vanilla", ("loss_over_min_pct", "mean"), 6.0)  # better: listed, never fails
+    res = run(tmp_path, base, new)
+    assert res.exit_code == 0, res.output
+    assert "Better:" in res.output and "ioc (vanilla)" in res.output
+
+
+def test_directions_rates_higher_is_better(tmp_path, base):
+    assert run(tmp_path, base, edit(base, "ioc", "vanilla", ("best_goal_rate",), 0.3)).exit_code == 1
+    assert run(tmp_path, base, edit(base, "ioc", "vanilla", ("best_goal_rate",), 0.9)).exit_code == 0
+    assert run(tmp_path, base, edit(base, "ioc", "vanilla", ("collision_free_rate",), 0.85)).exit_code == 1
+    assert run(tmp_path, base, edit(base, "ioc", "vanilla", ("collision_free_rate",), 0.92)).exit_code == 0
+    # lower loss is better: a big drop is an improvement, not a regression
+    assert run(tmp_path, base, edit(base, "random", None, ("loss_over_min_pct", "mean"), 10.0)).exit_code == 0
+    assert run(tmp_path, base, edit(base, "random", None, ("loss_over_min_pct", "median"), 40.0)).exit_code == 1
+
+
+def test_tolerance_option_absolute_and_relative(tmp_path, base):
+    new = edit(base, "random", None, ("loss_over_min_pct", "mean"), 63.0)  # +3 points, +5 %
+    assert run(tmp_path, base, new).exit_code == 1
+    assert run(tmp_path, base, new, "--tolerance", "loss_mean=3.5").exit_code == 0
+    assert run(tmp_path, base, new, "--tolerance", "loss_mean=10%").exit_code == 0
+    assert run(tmp_path, base, new, "--tolerance", "loss_over_min_pct.mean=4%").exit_code == 1
+    tight = run(tmp_path, base, base, "--tolerance", "best_goal_rate=0")
+    assert tight.exit_code == 0
+
+
+def test_vanished_rows_regress_and_appeared_rows_do_not(tmp_path, base):
+    gone = copy.deepcopy(base)
+    gone["experiments"][0]["rows"] = gone["experiments"][0]["rows"][:2]
+    res = run(tmp_path, base, gone)
+    assert res.exit_code == 1 and "Vanished rows" in res.output and "main: random" in res.output
+    res = run(tmp_path, gone, base)
+    assert res.exit_code == 0 and "Appeared rows" in res.output
+    # a metric that became unavailable is a regression too
+    assert run(tmp_path, base, edit(base, "ioc", "vanilla", ("loss_over_min_pct", "mean"), None)).exit_code == 1
+
+
+@pytest.mark.parametrize("garbage", ["", "not json {", "[1, 2, 3]", '{"schema": 1}', '{"hello": "world"}',
+                                     '{"schema": 7, "suite": "x"}'])
+def test_garbage_input_exits_2(tmp_path, base, garbage):
+    res = run(tmp_path, base, garbage)
+    assert res.exit_code == 2, res.output
+    assert "error:" in res.output
+
+
+def test_missing_file_and_bad_tolerance_exit_2(tmp_path, base):
+    (tmp_path / "base.json").write_text(json.dumps(base))
+    res = CliRunner().invoke(compare_command, [str(tmp_path / "base.json"), str(tmp_path / "nope.json")])
+    assert res.exit_code == 2 and "cannot read" in res.output
+    for bad in ("loss_mean", "speed=3", "loss_mean=fast", "loss_mean=-1"):
+        assert run(tmp_path, base, base, "--tolerance", bad).exit_code == 2, bad
+
+
+def test_formats(tmp_path, base):
+    new = edit(base, "ioc", "data_efficient", ("loss_over_min_pct", "mean"), 20.0)
+    res = run(tmp_path, base, new, "--format", "json")
+    assert res.exit_code == 1
+    out = json.loads(res.output)
+    assert out["regressed"] is True
+    (worse,) = out["worse"]
+    assert (worse["method"], worse["variant"], worse["metric"]) == ("ioc", "data_efficient", "loss_mean")
+    assert worse["delta"] == pytest.approx(12.1)
+    md = run(tmp_path, base, new, "--format", "md")
+    assert md.exit_code == 1 and md.output.startswith("## Leaderboard comparison") and "`main: ioc" in md.output
+
+
+def test_compare_leaderboards_api_and_defaults(base):
+    assert DEFAULT_TOLERANCES["loss_mean"] == Tolerance(2.0)
+    assert DEFAULT_TOLERANCES["best_goal_rate"] == Tolerance(0.05)
+    assert parse_tolerance("loss_median=5%") == ("loss_median", Tolerance(0.05, relative=True))
+    report = compare_leaderboards(base, base, {})
+    assert not report.regressed and report.exit_code == 0 and not report.appeared and not report.vanished
+    assert {c.verdict for c in report.changes} == {"within"}
+    other = copy.deepcopy(base)
+    other["experiments"][0]["rows"][0]["n_test_situations"] = 100
+    assert any("test situations" in n for n in compare_leaderboards(base, other).notes)
