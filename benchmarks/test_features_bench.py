@@ -46,5 +46,6 @@ def test_feature_rows_one_situation(benchmark, context):
     situation = Situation("train", 0, "panda", tuple(context.robot.nominal), scene.table, scene.target,
                           scene.obstacles)
     plugins = [("minimal", MinimalFeatures())]
-    frame = benchmark(compute_situation_features, situation, context.robot, scene, context.goal_set, plugins, 64)
+    frame = benchmark(compute_situation_features, situation, context.robot, scene, context.goal_set,
+                      plugins, 64)
     assert len(frame) == len(context.goal_set.goals)

@@ -231,7 +231,8 @@ def build_feature_table(
             )
         frames.append(frame)
     if not frames:
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in (*ID_COLUMNS, *plugin_columns(feature_plugins))})
+        names = (*ID_COLUMNS, *plugin_columns(feature_plugins))
+        return pd.DataFrame({c: pd.Series(dtype=float) for c in names})
     return pd.concat(frames, ignore_index=True)
 
 
@@ -323,7 +324,8 @@ def domain_adapt(
     if standardise and not is_train.any():
         present = ", ".join(map(str, pd.unique(frame["split"]))) or "(none)"
         raise BadInputError(
-            f"no rows of the training split {', '.join(train)} in the feature table (splits present: {present})"
+            f"no rows of the training split {', '.join(train)} in the feature table "
+            f"(splits present: {present})"
         )
 
     out = frame.copy()

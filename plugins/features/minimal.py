@@ -23,11 +23,11 @@ d_b(q) = sdf(x_b(q)) − r_b:
                                         ``target_tolerance``: sdf_target(x_b(q)) − r_b < −tolerance
 ======================================  =========================================================
 
-The scene SDF includes the table, the clutter and the target (the target only with
-``include_target``, for the two costs; always for the elbow room). ``target_collision`` uses the exact
-analytic SDF of the target cylinder alone
-(:func:`harness.world.scene.cylinder_sdf`, not fcl): it is the same sphere body model the optimizer's
-obstacle term sees, and it vectorises over all (goal, waypoint, sphere) triples at once.
+The scene SDF covers the table, the clutter and the target (for the two costs the target only
+with ``include_target``; the elbow room always sees it). ``target_collision`` uses the exact
+analytic SDF of the target cylinder alone (:func:`harness.world.scene.cylinder_sdf`), not fcl:
+it is the sphere body model the optimizer's obstacle term sees, and it vectorises over all
+(goal, waypoint, sphere) triples at once.
 
 Forward kinematics and the scene SDF of all G·T straight-line waypoints are one fused numba pass
 over ``robot.chain`` and ``scene.arrays()`` (:mod:`harness_plugins.features.sphere_distances`),
@@ -119,9 +119,13 @@ class MinimalFeatures(Feature):
             raise BadInputError(f"minimal features: clearance must be positive, got {self.clearance}")
         m = self.target_collision_window
         if isinstance(m, bool) or int(m) != m or m < 1:
-            raise BadInputError(f"minimal features: target_collision_window must be a positive integer, got {m}")
+            raise BadInputError(
+                f"minimal features: target_collision_window must be a positive integer, got {m}"
+            )
         if not self.target_tolerance >= 0:
-            raise BadInputError(f"minimal features: target_tolerance must be >= 0, got {self.target_tolerance}")
+            raise BadInputError(
+                f"minimal features: target_tolerance must be >= 0, got {self.target_tolerance}"
+            )
 
     def compute(self, context: FeatureContext) -> dict[str, np.ndarray]:
         # numba and the world model load only when features are computed, not at plugin discovery

@@ -148,9 +148,10 @@ def sphere_distances(chain, arrays, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     f = np.ascontiguousarray
     _kernel(q, f(chain.parent, dtype=np.int64), f(chain.placement, dtype=float), f(chain.axis, dtype=float),
             f(chain.sphere_joint, dtype=np.int64), f(chain.sphere_offset, dtype=float),
-            f(arrays.box_rotation, dtype=float).reshape(-1, 3, 3), f(arrays.box_position, dtype=float).reshape(-1, 3),
-            f(arrays.box_half, dtype=float).reshape(-1, 3),
-            f(arrays.cyl_rotation, dtype=float).reshape(-1, 3, 3), f(arrays.cyl_position, dtype=float).reshape(-1, 3),
+            f(arrays.box_rotation, dtype=float).reshape(-1, 3, 3),
+            f(arrays.box_position, dtype=float).reshape(-1, 3), f(arrays.box_half, dtype=float).reshape(-1, 3),
+            f(arrays.cyl_rotation, dtype=float).reshape(-1, 3, 3),
+            f(arrays.cyl_position, dtype=float).reshape(-1, 3),
             f(arrays.cyl_radius, dtype=float).ravel(), f(arrays.cyl_half_height, dtype=float).ravel(),
             centres, sdf)
     return centres, sdf

@@ -5,7 +5,7 @@ import numpy as np
 from harness.api import FeatureContext
 from harness.features import straight_lines
 from harness.world.goalset import Goal, GoalSet, grasp_region_for
-from harness.world.scene import Box, Cylinder, Scene
+from harness.world.scene import Box, Cylinder
 
 TABLE = Box(size=(0.8, 1.2, 0.2), position=(0.75, 0.0, 0.1))
 # a bottle every yaw but one can grasp from the nominal start (checked in test_minimal)
@@ -30,4 +30,5 @@ def hand_goal_set(robot, scene, configurations, yaw_index=None, n_yaw=None, free
 def make_context(robot, scene, goal_set, start=None, n_waypoints=64, situation=None) -> FeatureContext:
     start = robot.nominal if start is None else np.asarray(start, dtype=float)
     lines = straight_lines(start, goal_set.configurations().reshape(-1, robot.n_dof), n_waypoints)
-    return FeatureContext(situation=situation, robot=robot, scene=scene, goal_set=goal_set, straight_lines=lines)
+    return FeatureContext(situation=situation, robot=robot, scene=scene, goal_set=goal_set,
+                          straight_lines=lines)

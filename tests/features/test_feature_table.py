@@ -73,7 +73,8 @@ def test_straight_lines_run_from_the_start_to_each_goal():
 
 def test_one_row_per_kept_goal(panda, world):
     situation, scene, goal_set = world
-    frame = compute_situation_features(situation, panda, scene, goal_set, [("minimal", MinimalFeatures())], 64)
+    plugins = [("minimal", MinimalFeatures())]
+    frame = compute_situation_features(situation, panda, scene, goal_set, plugins, 64)
     descriptor = np.asarray(situation.descriptor(), dtype=float)
     desc = [f"desc_{k}" for k in range(len(descriptor))]
     assert list(frame.columns) == ["situation_id", "split", "yaw_index", "yaw", *MINIMAL, *desc]

@@ -62,15 +62,13 @@ def test_start_goal_distance_is_the_configuration_space_norm(panda, open_scene, 
 
 
 def test_obstacle_costs_match_the_sphere_potential(panda, open_scene, open_goals):
-    """Σ_b c(sdf(x_b) − r_b) at the goal and summed along the line, with pinocchio and Scene.signed_distance."""
+    """Σ_b c(sdf(x_b) − r_b) at the goal and summed along the line (pinocchio, Scene.signed_distance)."""
     eps = 0.05
     context = make_context(panda, open_scene, open_goals, n_waypoints=16)
     out = MinimalFeatures(clearance=eps).compute(context)
     for g, line in enumerate(context.straight_lines):
-        per_waypoint = [
-            obstacle_potential(open_scene.signed_distance(panda.sphere_centers(q)) - panda.sphere_radius, eps).sum()
-            for q in line
-        ]
+        clearance = [open_scene.signed_distance(panda.sphere_centers(q)) - panda.sphere_radius for q in line]
+        per_waypoint = [obstacle_potential(d, eps).sum() for d in clearance]
         assert out["goal_obstacle_cost"][g] == pytest.approx(per_waypoint[-1], rel=1e-10, abs=1e-14)
         assert out["straight_line_obstacle_cost"][g] == pytest.approx(sum(per_waypoint), rel=1e-10, abs=1e-14)
 
@@ -110,9 +108,9 @@ def test_goal_far_from_clutter_has_larger_goal_radius_than_one_beside_a_box(pand
 
 def test_goal_radius_reads_the_free_mask_with_wrap_around(panda, open_scene, open_goals):
     free = np.array([True, True, True, False, True, True, True, True])
-    configs = [_goal(open_goals, k).q for k in (1, 2, 3, 4, 5, 6, 7, 8)][:8]
-    goals = hand_goal_set(panda, open_scene, [configs[k] for k in (0, 1, 2, 4, 7)],
-                          yaw_index=[0, 1, 2, 4, 7], n_yaw=8, free=free)
+    # any real configurations will do: goal_radius reads only the yaw indices and the mask
+    configs = [_goal(open_goals, k).q for k in (1, 2, 3, 5, 8)]
+    goals = hand_goal_set(panda, open_scene, configs, yaw_index=[0, 1, 2, 4, 7], n_yaw=8, free=free)
     out = MinimalFeatures().compute(make_context(panda, open_scene, goals))
     # 0: left wraps to 7, 6, 5, 4 (4 free) right 1, 2 -> 2;  7: right wraps to 0, 1, 2 -> 3, left 6, 5, 4 -> 3
     np.testing.assert_array_equal(out["goal_radius"], [2, 1, 0, 0, 3])
@@ -155,9 +153,9 @@ def test_straight_line_through_the_target_has_target_collision(panda, open_goals
     assert value == pytest.approx(np.mean((clear - panda.sphere_radius < 0).any(axis=1)))
     # the goal itself is clear of it: a window of one sees nothing
     assert MinimalFeatures(target_collision_window=1).compute(ctx)["target_collision"][0] == 0.0
-    # a generous tolerance forgives shallow penetration only
-    deep = MinimalFeatures(target_collision_window=m, target_tolerance=1.0).compute(ctx)["target_collision"][0]
-    assert deep == 0.0
+    # a tolerance deeper than any penetration forgives it
+    lenient = MinimalFeatures(target_collision_window=m, target_tolerance=1.0)
+    assert lenient.compute(ctx)["target_collision"][0] == 0.0
 
 
 def test_straight_line_avoiding_the_target_has_none(panda, open_goals):
