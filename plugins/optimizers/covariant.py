@@ -18,8 +18,9 @@ import numpy as np
 from harness_plugins.optimizers.trajectory import SmoothnessMetric
 
 Field = Callable[[np.ndarray], tuple[float, np.ndarray]]
-# step(xi, G) -> Δ over the free rows, with G = A⁻¹ ∇U restricted to the free rows
-Step = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# step(xi, G, rate) -> Δ over the free rows, with G = A⁻¹ ∇U restricted to the free rows and
+# rate = 1/η_t the current learning rate
+Step = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 
 
 @dataclass
@@ -36,13 +37,9 @@ class DescentResult:
     message: str = ""
 
 
-def chomp_step(learning_rate: float) -> Step:
-    """The CHOMP update Δξ = -(1/η) A⁻¹ ∇U (Zucker et al. 2013, eq. 12; learning_rate = 1/η)."""
-
-    def step(xi: np.ndarray, G: np.ndarray) -> np.ndarray:
-        return -learning_rate * G
-
-    return step
+def chomp_step(xi: np.ndarray, G: np.ndarray, rate: float) -> np.ndarray:
+    """The CHOMP update Δξ = -(1/η) A⁻¹ ∇U (Zucker et al. 2013, eq. 12; rate = 1/η)."""
+    return -rate * G
 
 
 def covariant_descent(
@@ -51,6 +48,8 @@ def covariant_descent(
     metric: SmoothnessMetric,
     step: Step,
     *,
+    learning_rate: float,
+    learning_rate_decay: float,
     smoothness_cost_weight: float,
     obstacle_cost_weight: float,
     max_iterations: int,
@@ -69,6 +68,12 @@ def covariant_descent(
     field, metric, step
         Obstacle term, smoothness metric, and the update rule (:func:`chomp_step` or the Goal Set
         CHOMP projected step).
+    learning_rate : float
+        1/η_0, the first step size of eq. 2.
+    learning_rate_decay : float
+        Whenever U rises from one iteration to the next, 1/η_t is multiplied by this (<= 1): the
+        trust region of eq. 2 shrinks, which turns the oscillations a fixed step falls into between
+        two obstacles into convergence. 1 keeps the step fixed (plain CHOMP).
     smoothness_cost_weight, obstacle_cost_weight : float
         λ and w in U = λ f_prior + w f_obs.
     max_iterations : int
@@ -91,6 +96,7 @@ def covariant_descent(
     lam, w = float(smoothness_cost_weight), float(obstacle_cost_weight)
     history: list[float] = []
     prev = np.inf
+    rate = float(learning_rate)
     status, message = "max_iterations", ""
     iterations = 0
     while True:
@@ -107,9 +113,11 @@ def covariant_descent(
             break
         if iterations >= max_iterations:
             break
+        if U > prev:
+            rate *= learning_rate_decay
         prev = U
         grad = lam * metric.gradient(xi)[free] + w * g_obs[free]
-        delta = step(xi, A_inv @ grad)
+        delta = step(xi, A_inv @ grad, rate)
         if joint_update_limit is not None:
             peak = float(np.max(np.abs(delta)))
             if peak > joint_update_limit:

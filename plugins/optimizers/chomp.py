@@ -1,0 +1,194 @@
+"""CHOMP with a fixed goal (Zucker et al., IJRR 2013; paper §2.1 eq. 1-2; DESIGN §5).
+
+U[ξ] = λ f_prior[ξ] + w f_obs[ξ] is minimised over the interior waypoints of a (T, n) trajectory
+from ``problem.start`` to ``problem.goal`` by covariant steps ξ ← ξ - (1/η) A⁻¹ ∇U
+(:mod:`~harness_plugins.optimizers.covariant`), with the smoothness metric of
+:mod:`~harness_plugins.optimizers.trajectory` and the arc-length weighted body-sphere obstacle term
+computed by the numba kernel (:mod:`~harness_plugins.optimizers.chomp_kernel`) or, for checking,
+by the plain reference (:mod:`~harness_plugins.optimizers.chomp_reference`).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import numpy as np
+
+from harness import hookimpl
+from harness.api import Optimizer, OptimizerResult, Problem
+from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
+from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
+from harness_plugins.optimizers.covariant import DescentResult, Step, chomp_step, covariant_descent
+from harness_plugins.optimizers.trajectory import (
+    SmoothnessMetric, attach_endpoints, resample, smoothness_metric, straight_line,
+)
+
+BACKENDS = {"numba": FastObstacleCost, "reference": ReferenceObstacleCost}
+
+
+@functools.lru_cache(maxsize=8)
+def _collision_checker(robot, scene):
+    # one situation's goals share robot and scene; building the fcl hulls is the expensive part
+    from harness.world.collision import CollisionChecker
+
+    return CollisionChecker(robot, scene)
+
+
+class Chomp(Optimizer):
+    """CHOMP trajectory optimizer with a fixed goal.
+
+    Parameters
+    ----------
+    learning_rate : float, default=0.2
+        1/η of the covariant update. Measured here: see the README's optimizer section
+        (MoveIt's 0.01 belongs to its unnormalised finite differences, not to this prior).
+    smoothness_cost_weight : float, default=0.1
+        λ, the weight of f_prior in U (MoveIt ``chomp_planning.yaml``: 0.1).
+    obstacle_cost_weight : float, default=1.0
+        w, the weight of f_obs in U (MoveIt ``ChompParameters`` default: 1.0).
+    collision_clearance : float, default=0.1
+        ε of the obstacle potential, metres: spheres closer than this to an obstacle start to
+        cost (MoveIt uses 0.2; measured here, 0.1 keeps table-top goals distinguishable).
+    max_iterations : int, default=200
+        Update budget (DESIGN §8: "up to 200 iterations"; MoveIt ``ChompParameters``: 50).
+    joint_update_limit : float, default=0.1
+        Largest change of any joint at any waypoint in one update, rad; the whole update is scaled
+        down to respect it (MoveIt: 0.1).
+    n_waypoints : int, default=64
+        T, rows of the trajectory including start and goal (DESIGN §8).
+    convergence_tolerance : float, default=1e-3
+        Stop when the relative change of U between two iterations is at most this (measured).
+    learning_rate_decay : float, default=0.5
+        Factor applied to the learning rate whenever U rises (the η_t of paper eq. 2 growing);
+        1.0 gives plain fixed-step CHOMP (measured).
+    include_target : bool, default=True
+        Whether the target bottle is an obstacle of f_obs.
+    collision_check_step : float, default=0.02
+        Joint-space step of the densely interpolated final trajectory checked with python-fcl, rad
+        (:meth:`CollisionChecker.trajectory_collision_free` default).
+    backend : {"numba", "reference"}, default="numba"
+        Which implementation of f_obs and its gradient to use (identical results).
+
+    Notes
+    -----
+    Joint limits are kept by clipping every free waypoint to ``[robot.lower, robot.upper]`` after
+    every update (the update's A⁻¹ smoothing keeps clipped trajectories smooth in practice).
+    """
+
+    name = "chomp"
+    version = "1"
+    _free_goal = False
+
+    def __init__(
+        self,
+        learning_rate: float = 8.0,
+        smoothness_cost_weight: float = 0.003,
+        obstacle_cost_weight: float = 1.0,
+        collision_clearance: float = 0.1,
+        max_iterations: int = 200,
+        joint_update_limit: float = 0.1,
+        n_waypoints: int = 64,
+        convergence_tolerance: float = 1e-3,
+        learning_rate_decay: float = 0.5,
+        include_target: bool = True,
+        collision_check_step: float = 0.02,
+        backend: str = "numba",
+    ):
+        self.learning_rate = learning_rate
+        self.smoothness_cost_weight = smoothness_cost_weight
+        self.obstacle_cost_weight = obstacle_cost_weight
+        self.collision_clearance = collision_clearance
+        self.max_iterations = max_iterations
+        self.joint_update_limit = joint_update_limit
+        self.n_waypoints = n_waypoints
+        self.convergence_tolerance = convergence_tolerance
+        self.learning_rate_decay = learning_rate_decay
+        self.include_target = include_target
+        self.collision_check_step = collision_check_step
+        self.backend = backend
+
+    # ------------------------------------------------------------------ pieces subclasses change
+    def initial_trajectory(self, problem: Problem, init: np.ndarray | None = None) -> np.ndarray:
+        """The straight line to ``problem.goal``, or ``init`` resampled to ``n_waypoints`` with its
+        endpoints moved to the problem's start and goal (see :func:`attach_endpoints`)."""
+        if init is None:
+            return straight_line(problem.start, problem.goal, self.n_waypoints)
+        traj = resample(init, self.n_waypoints)
+        if traj.shape[1] != len(problem.start):
+            raise ValueError(f"init has {traj.shape[1]} joints, the robot {len(problem.start)}")
+        return attach_endpoints(traj, problem.start, None if self._free_goal else problem.goal)
+
+    def obstacle_field(self, problem: Problem):
+        """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene."""
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
+        return BACKENDS[self.backend](problem.robot, problem.scene, self.collision_clearance, self.include_target)
+
+    def _step(self, problem: Problem, metric: SmoothnessMetric) -> tuple[Step, object]:
+        return chomp_step, None
+
+    def _finish(self, problem: Problem, metric: SmoothnessMetric, field, run: DescentResult) -> DescentResult:
+        return run
+
+    # ------------------------------------------------------------------ the run
+    def descend(self, problem: Problem, xi0: np.ndarray, field=None) -> DescentResult:
+        """Run the covariant descent from ``xi0`` (no collision check, no timing)."""
+        metric = smoothness_metric(self.n_waypoints, self._free_goal)
+        field = self.obstacle_field(problem) if field is None else field
+        step, is_feasible = self._step(problem, metric)
+        run = covariant_descent(
+            xi0, field, metric, step,
+            learning_rate=self.learning_rate,
+            learning_rate_decay=self.learning_rate_decay,
+            smoothness_cost_weight=self.smoothness_cost_weight,
+            obstacle_cost_weight=self.obstacle_cost_weight,
+            max_iterations=self.max_iterations,
+            convergence_tolerance=self.convergence_tolerance,
+            joint_update_limit=self.joint_update_limit,
+            lower=problem.robot.lower, upper=problem.robot.upper,
+            is_feasible=is_feasible,
+        )
+        if run.status == "diverged":
+            return run
+        return self._finish(problem, metric, field, run)
+
+    def solve(self, problem: Problem, init: np.ndarray | None = None) -> OptimizerResult:
+        """Optimise from the straight line to ``problem.goal`` (or from ``init``).
+
+        Failures are values: an exception becomes ``status="error"`` with its message, a NaN or
+        infinite cost ``status="diverged"`` (costs NaN, ``collision_free`` False).
+        """
+        t0 = time.perf_counter()
+        xi0 = None
+        try:
+            xi0 = self.initial_trajectory(problem, init)
+            run = self.descend(problem, xi0)
+            traj = run.trajectory
+            collision_free = False
+            if run.status == "diverged":
+                cost = prior = obstacle = float("nan")
+            else:
+                cost, prior, obstacle = run.cost, run.cost_prior, run.cost_obstacle
+                checker = _collision_checker(problem.robot, problem.scene)
+                collision_free = bool(checker.trajectory_collision_free(traj, self.collision_check_step))
+            return OptimizerResult(
+                trajectory=traj, cost=cost, cost_prior=prior, cost_obstacle=obstacle,
+                status=run.status, iterations=run.iterations, wall_s=time.perf_counter() - t0,
+                goal=traj[-1].copy(), collision_free=collision_free, message=run.message,
+                cost_history=run.cost_history,
+            )
+        except Exception as exc:  # a failed run is a recorded outcome, not a crashed suite
+            n = len(problem.start)
+            traj = xi0 if xi0 is not None else np.empty((0, n))
+            return OptimizerResult(
+                trajectory=traj, cost=float("nan"), cost_prior=float("nan"), cost_obstacle=float("nan"),
+                status="error", iterations=0, wall_s=time.perf_counter() - t0,
+                goal=np.asarray(problem.goal, dtype=float).copy(), collision_free=False,
+                message=f"{type(exc).__name__}: {exc}",
+            )
+
+
+@hookimpl
+def harness_register_optimizers(register):
+    register("chomp", Chomp)
