@@ -78,6 +78,15 @@ def _successful(frame: pd.DataFrame) -> np.ndarray:
     return ~np.isin(status, list(FAILED_STATUSES)) & np.isfinite(cost)
 
 
+def as_bool(value: Any) -> bool:
+    """A flag from a table cell: bools, 0/1 and the strings CSV round trips produce."""
+    if isinstance(value, str):
+        return value.strip().lower() in ("true", "1", "yes")
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return False
+    return bool(value)
+
+
 def _result_row(situation_id: str, **values: Any) -> dict[str, Any]:
     row: dict[str, Any] = {
         "situation_id": situation_id, "chosen_yaw_index": TRAJECTORY_INIT, "chosen_cost": np.nan,
@@ -120,7 +129,7 @@ def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner:
         yaw_index = int(row["yaw_index"])
         cost = float(row["cost"])
         status = str(row["status"])
-        collision_free = bool(row["collision_free"]) if "collision_free" in frame.columns else False
+        collision_free = as_bool(row["collision_free"]) if "collision_free" in frame.columns else False
         wall = float(row["wall_s"]) if "wall_s" in frame.columns else np.nan
         run_key = str(row["run_key"]) if "run_key" in frame.columns else ""
     elif choice.init_trajectory is not None:
@@ -131,7 +140,7 @@ def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner:
         yaw_index = TRAJECTORY_INIT
         cost = float(out.get("cost", np.nan))
         status = str(out.get("status", "error"))
-        collision_free = bool(out.get("collision_free", False))
+        collision_free = as_bool(out.get("collision_free", False))
         wall = float(out.get("wall_s", np.nan))
         run_key = str(out.get("run_key", ""))
     else:

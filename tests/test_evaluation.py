@@ -247,3 +247,10 @@ def test_predictions_and_goal_count_curve():
     assert curve.loc[("first", 2), "predicted_min_cost"] == pytest.approx((4.0 + 2.0) / 2)
     assert curve.loc[("linear_regression", 5), "true_min_cost"] == pytest.approx(1.0)
     assert set(curve.columns) >= {"predicted_min_cost", "true_min_cost", "variant", "n_situations"}
+
+
+def test_collision_flags_survive_a_csv_round_trip():
+    test = make_table({"test/0": [1.0, 2.0]})
+    test.frame["collision_free"] = ["False", "True"]  # what pandas reads back from an object column
+    res = evaluate_method(PickRow, "pick", None, {"k": 0}, {}, test, None, test, None, seed=0)
+    assert not res.choices["collision_free"].iloc[0]

@@ -282,7 +282,7 @@ def fig6_truncation(result: ExperimentResult) -> Figure | None:
             name, ts, losses = data
             ax.plot(ts, losses, marker="o")
             ax.axvline(ts[int(np.argmin(losses))], color="green", linestyle=":", label="chosen")
-            ax.set_xlabel(f"truncation threshold ({name})")
+            ax.set_xlabel(f"truncation threshold: {name}")
             ax.set_ylabel("validation loss over min (%)")
             ax.set_title(title, fontsize="medium")
             ax.legend(fontsize="small")

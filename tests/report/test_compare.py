@@ -160,3 +160,21 @@ def test_compare_leaderboards_api_and_defaults(base):
     other = copy.deepcopy(base)
     other["experiments"][0]["rows"][0]["n_test_situations"] = 100
     assert any("test situations" in n for n in compare_leaderboards(base, other).notes)
+
+
+def test_the_harness_cli_exposes_compare_with_the_same_exit_codes(tmp_path, base):
+    import subprocess
+    import sys
+
+    worse = edit(base, "ioc", "vanilla", ("loss_over_min_pct", "mean"), 30.0)
+    for name, board in (("base", base), ("worse", worse)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(board))
+    (tmp_path / "garbage.json").write_text("{")
+
+    def harness(*args):
+        return subprocess.run([sys.executable, "-m", "harness", "compare", *map(str, args)],
+                              capture_output=True, text=True, timeout=120).returncode
+
+    assert harness(tmp_path / "base.json", tmp_path / "base.json") == 0
+    assert harness(tmp_path / "base.json", tmp_path / "worse.json") == 1
+    assert harness(tmp_path / "base.json", tmp_path / "garbage.json") == 2
