@@ -16,7 +16,9 @@ Every executor has the same contract::
   killed and replaced (not retried: a hang is a property of the run).
 * An exception escaping ``fn`` comes back as ``RunFailure("error")`` with the traceback.
 
-``fn`` and the items must be picklable by reference (module-level functions). Workers run with one
+``fn`` and the items must be picklable by reference (module-level functions). If ``fn`` has a
+``warm_up(item)`` attribute, each worker process calls it once before its first item, outside
+the time limit (model loading, compilation). Workers run with one
 BLAS/OpenMP thread each: runs are single-threaded by design and results must not depend on the
 thread count. This module imports no numerical library at import time, so a worker sets its thread
 limits before numpy loads.
@@ -43,6 +45,7 @@ log = logging.getLogger("harness.executors")
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS",
               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 KINDS = ("serial", "process", "dask")
+WARM_UP_TIMEOUT_S = 600.0  # imports and per-process set-up before a worker's first run
 _START_FAILURES_ALLOWED = 3  # consecutive worker deaths before "ready": the pool cannot start
 
 
@@ -125,6 +128,9 @@ class SerialExecutor(Executor):
 
     kind = "serial"
 
+    def __init__(self):
+        self._warmed: set = set()
+
     def run(self, fn, items, window=None, timeout_s=None, retries=0):
         try:
             from threadpoolctl import threadpool_limits
@@ -134,6 +140,7 @@ class SerialExecutor(Executor):
         limits = threadpool_limits(limits=1) if threadpool_limits else None
         try:
             for item in items:
+                warm_up(fn, item, self._warmed)
                 yield item, self._one(fn, item, timeout_s)
         finally:
             if limits is not None:
@@ -178,29 +185,55 @@ def _set_parent_death_signal() -> None:
         pass
 
 
+def warm_up(fn: Callable[[Any], Any], item: Any, done: set) -> None:
+    """Call ``fn.warm_up(item)`` once per process and function, if ``fn`` defines it.
+
+    Per-process set-up a run needs (imports, models, compiled kernels) belongs there: it then
+    happens once per worker and outside the run's time limit. A failing warm-up is ignored;
+    the run itself will meet the same problem and report it.
+    """
+    hook = getattr(fn, "warm_up", None)
+    name = f"{getattr(fn, '__module__', '')}.{getattr(fn, '__qualname__', repr(fn))}"
+    if hook is None or name in done:
+        return
+    done.add(name)
+    try:
+        hook(item)
+    except Exception:  # noqa: BLE001
+        log.debug("warm-up of %s failed", name, exc_info=True)
+
+
 def _worker_main(conn, parent_death_signal: bool) -> None:
-    """Worker loop: receive pickled (task id, fn, item), reply (task id, result)."""
+    """Worker loop: receive pickled (task id, fn, item); reply "started", then the result."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
     if parent_death_signal:
         _set_parent_death_signal()
     single_thread_environment()
     conn.send_bytes(pickle.dumps(("ready", os.getpid())))
+    warmed: set = set()
     while True:
         try:
             payload = conn.recv_bytes()
         except (EOFError, OSError):
             return  # the driver went away
+        task_id = None
         try:
+            # unpickling imports fn's module: part of the warm-up, not of the run's time
             task_id, fn, item = pickle.loads(payload)
+            warm_up(fn, item, warmed)
         except Exception:
-            task_id = None
             result: Any = RunFailure("error", "cannot unpickle the task in the worker:\n" + traceback.format_exc())
         else:
+            try:
+                conn.send_bytes(pickle.dumps(("started", task_id)))
+            except (BrokenPipeError, OSError):
+                return
             result = _call(fn, item)
         try:
-            out = pickle.dumps((task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
+            out = pickle.dumps(("result", task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:
-            out = pickle.dumps((task_id, RunFailure("error", "cannot pickle the result:\n" + traceback.format_exc())))
+            out = pickle.dumps(("result", task_id,
+                                RunFailure("error", "cannot pickle the result:\n" + traceback.format_exc())))
         try:
             conn.send_bytes(out)
         except (BrokenPipeError, OSError):
@@ -227,6 +260,7 @@ class _Worker:
         self.ready = False
         self.task: _Task | None = None
         self.deadline = math.inf
+        self.started = False  # the current task is past its warm-up
 
     def kill(self) -> None:
         try:
@@ -310,7 +344,9 @@ class ProcessExecutor(Executor):
                             self._discard(w)
                             continue
                         task.attempts += 1
-                        w.task, w.deadline = task, time.monotonic() + timeout
+                        # until the worker says "started", only the (generous) warm-up limit applies
+                        w.task, w.deadline = task, time.monotonic() + max(timeout, WARM_UP_TIMEOUT_S)
+                        w.started = False
                 busy = [w for w in self._pool if w.task is not None]
                 starting = [w for w in self._pool if not w.ready]
                 if not busy and not starting and not queue:
@@ -345,13 +381,16 @@ class ProcessExecutor(Executor):
             except (EOFError, OSError):
                 message = None
             if message is not None:
-                if not w.ready:
+                kind = message[0]
+                if kind == "ready":
                     w.ready = True
                     self._start_failures = 0
                     return None
+                if kind == "started":  # warm-up done: the run's own clock starts now
+                    w.deadline, w.started = now + timeout, True
+                    return None
                 task, w.task, w.deadline = w.task, None, math.inf
-                _, result = message
-                return task.item, result
+                return task.item, message[2]
             dead = True
         if dead or not w.process.is_alive():
             how = w.describe_exit()
@@ -371,10 +410,11 @@ class ProcessExecutor(Executor):
                 "crashed", f"the worker process {how} while running this item "
                 f"(attempt {task.attempts} of {retries + 1})", task.attempts)
         if w.task is not None and now >= w.deadline:
-            task = w.task
+            task, started = w.task, w.started
             self._discard(w)
-            return task.item, RunFailure(
-                "timeout", f"the run took longer than {timeout:g} s; its worker was stopped", task.attempts)
+            what = (f"the run took longer than {timeout:g} s" if started else
+                    f"the worker's warm-up (imports, set-up) took longer than {max(timeout, WARM_UP_TIMEOUT_S):g} s")
+            return task.item, RunFailure("timeout", f"{what}; its worker was stopped", task.attempts)
         return None
 
     def close(self) -> None:
@@ -396,6 +436,7 @@ class ProcessExecutor(Executor):
 # dask
 # ---------------------------------------------------------------------------------------------
 _DASK_WORKER_READY = False
+_DASK_WARMED: set = set()
 
 
 @dataclass(frozen=True)
@@ -409,6 +450,7 @@ def _dask_task(fn, item, timeout_s: float | None):
     if not _DASK_WORKER_READY:
         single_thread_environment()
         _DASK_WORKER_READY = True
+    warm_up(fn, item, _DASK_WARMED)
     if timeout_s is None or not math.isfinite(timeout_s):
         return _call(fn, item)
     box: list[Any] = []

@@ -306,6 +306,17 @@ def execute_run(spec: RunSpec) -> RunOutcome:
     return _outcome(spec, result, robot, region, t0)
 
 
+def _warm_up(spec: RunSpec) -> None:
+    """Once per worker process, before its first run (see :func:`harness.executors.warm_up`):
+    import the optimizer's plugin and build the robot model and the first scene, so that the
+    first run's time limit and wall time measure the run only."""
+    _world(spec)
+    _optimizer_factory(spec.optimizer, spec.optimizer_origin)
+
+
+execute_run.warm_up = _warm_up  # type: ignore[attr-defined]
+
+
 def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
     error = str(getattr(result, "message", "") or "")
     traj = None
