@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+import scipy.optimize
+from sklearn.exceptions import ConvergenceWarning
+from threadpoolctl import threadpool_limits
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
@@ -11,6 +16,17 @@ from harness.api import GoalTable
 from harness_plugins.learners._common import CostRegressor, fit_scaler
 
 TRUNCATE_QUANTILES = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+# L-BFGS-B iterations of the marginal-likelihood fit: bounds the worst case (a flat likelihood
+# surface, e.g. with outliers) without changing well-posed fits, which converge in far fewer.
+MAX_KERNEL_ITER = 50
+
+
+def _bounded_lbfgs(obj_func, initial_theta, bounds):
+    """sklearn's default kernel optimizer with an iteration cap."""
+    result = scipy.optimize.minimize(
+        obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds, options={"maxiter": MAX_KERNEL_ITER}
+    )
+    return result.x, result.fun
 
 
 class GaussianProcess(CostRegressor):
@@ -33,12 +49,16 @@ class GaussianProcess(CostRegressor):
         Range the length scale is optimised in.
     max_samples : int
         Exact GP cost is cubic in the rows: above this many training rows a seeded subsample is used.
+    hyper_samples : int
+        Rows (a seeded subsample) the kernel parameters are fitted on by maximising the marginal
+        likelihood; the GP is then conditioned on all ``max_samples`` rows with that kernel.
     random_state : int
         Seed of the subsample.
 
     Attributes
     ----------
     gp_ : fitted ``sklearn.gaussian_process.GaussianProcessRegressor``
+    kernel_ : the fitted kernel (amplitude, length scale, noise level)
     scaler_ : feature standardiser
     threshold_ : float
     n_samples_fit_ : int
@@ -51,6 +71,7 @@ class GaussianProcess(CostRegressor):
         length_scale: float = 5.0,
         length_scale_bounds: tuple[float, float] = (2.0, 100.0),
         max_samples: int = 1500,
+        hyper_samples: int = 500,
         random_state: int = 0,
     ):
         self.variant = variant
@@ -58,6 +79,7 @@ class GaussianProcess(CostRegressor):
         self.length_scale = length_scale
         self.length_scale_bounds = length_scale_bounds
         self.max_samples = max_samples
+        self.hyper_samples = hyper_samples
         self.random_state = random_state
 
     @classmethod
@@ -65,24 +87,45 @@ class GaussianProcess(CostRegressor):
         return {"truncate_quantile": list(TRUNCATE_QUANTILES)} if variant == "data_efficient" else {}
 
     def fit(self, table: GoalTable) -> "GaussianProcess":
+        # Cholesky factors of a few hundred rows are several times faster on one BLAS thread than on
+        # threads competing with the harness's own worker processes.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(table)
+
+    def _fit(self, table: GoalTable) -> "GaussianProcess":
         X, y = self._targets(table)
+        rng = np.random.default_rng(self.random_state)
         if len(X) > self.max_samples:
-            rng = np.random.default_rng(self.random_state)
             pick = np.sort(rng.choice(len(X), size=self.max_samples, replace=False))
             X, y = X[pick], y[pick]
         self.n_samples_fit_ = len(X)
         self.scaler_ = fit_scaler(X)
-        kernel = ConstantKernel(1.0, (1e-2, 1e2)) * RBF(
+        Z = self.scaler_.transform(X)
+        kernel = ConstantKernel(1.0, (1e-2, 1e4)) * RBF(
             length_scale=self.length_scale, length_scale_bounds=tuple(self.length_scale_bounds)
         ) + WhiteKernel(noise_level=0.1, noise_level_bounds=(1e-6, 1e1))
+        # Marginal-likelihood steps cost O(n³) each: fit the three kernel parameters on a seeded
+        # subsample, then condition the GP on all rows with the kernel fixed.
+        hyper = np.arange(len(Z))
+        if len(Z) > self.hyper_samples:
+            hyper = np.sort(rng.choice(len(Z), size=self.hyper_samples, replace=False))
+        with warnings.catch_warnings():
+            # Reaching the length-scale bound is by design (the kernel is kept wide), not a failure.
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            tuned = GaussianProcessRegressor(
+                kernel=kernel, normalize_y=True, optimizer=_bounded_lbfgs, n_restarts_optimizer=0,
+                random_state=self.random_state,
+            ).fit(Z[hyper], y[hyper])
+        self.kernel_ = tuned.kernel_
         self.gp_ = GaussianProcessRegressor(
-            kernel=kernel, normalize_y=True, n_restarts_optimizer=0, random_state=self.random_state
-        ).fit(self.scaler_.transform(X), y)
+            kernel=tuned.kernel_, normalize_y=True, optimizer=None, random_state=self.random_state
+        ).fit(Z, y)
         return self
 
     def score(self, table: GoalTable) -> np.ndarray:
         X = self._features(table)
-        return self.gp_.predict(self.scaler_.transform(X))
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self.gp_.predict(self.scaler_.transform(X))
 
 
 @hookimpl

@@ -60,7 +60,7 @@ class IocLearner(GoalLearner):
         Fraction of training situations whose expert is the argmin of the returned cost.
     """
 
-    def __init__(self, variant: str = "vanilla", regularization: float = 1e-2, n_iter: int = 500,
+    def __init__(self, variant: str = "vanilla", regularization: float = 1e-3, n_iter: int = 500,
                  random_state: int = 0):
         self.variant = variant
         self.regularization = regularization

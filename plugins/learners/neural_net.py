@@ -53,7 +53,7 @@ class NeuralNet(CostRegressor):
         hidden_size: int = 16,
         weight_decay: float = 1e-2,
         truncate_quantile: float | None = None,
-        max_iter: int = 200,
+        max_iter: int = 100,
         random_state: int = 0,
     ):
         self.variant = variant
@@ -91,7 +91,7 @@ class NeuralNet(CostRegressor):
             params = [*hidden.parameters(), *out.parameters()]
             optimizer = torch.optim.LBFGS(
                 params, lr=1.0, max_iter=int(self.max_iter), history_size=20,
-                tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe",
+                tolerance_grad=1e-6, tolerance_change=1e-9, line_search_fn="strong_wolfe",
             )
 
             def objective() -> torch.Tensor:

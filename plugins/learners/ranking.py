@@ -15,7 +15,7 @@ from harness_plugins.learners._common import (
     situation_codes,
 )
 
-MIN_GAPS = [0.0, 0.01, 0.03, 0.1, 0.3]
+GAP_CAPS = [0.01, 0.03, 0.1, 0.3, 1.0]
 
 
 class RankingLearner(GoalLearner):
@@ -28,16 +28,18 @@ class RankingLearner(GoalLearner):
     made, so scene difficulty, which no choice can change, never enters the fit.
 
     Variants: ``vanilla`` uses every pair with unit weight. ``data_efficient`` uses the size of the
-    preference: the relative gap ``|U_i − U_j| / |U_min(s)|`` (in the units of the metric, loss over
-    min). Pairs with a gap below ``min_gap`` (near-ties, mostly noise) are dropped and the rest are
-    weighted by the gap capped at 1 (a pair whose worse goal costs twice the minimum or more counts
-    fully), weights normalised to mean 1 so ``C`` keeps its meaning.
+    preference, the relative gap ``δ = |U_i − U_j| / |U_min(s)|`` (in the unit of the metric, loss
+    over min): a pair is weighted by ``min(δ / gap_cap, 1)``. Near-ties, whose order is mostly
+    optimizer noise and costs little when got wrong, count less; every gap above the validated
+    ``gap_cap`` counts the same, so — as with the regressors' truncation (§3.2.3b) — pairs involving
+    high-cost outliers cannot dominate the fit. Weights are normalised to mean 1 so ``C`` keeps its
+    meaning.
 
     Parameters
     ----------
     variant : {"vanilla", "data_efficient"}
-    min_gap : float or None
-        Data-efficient variant only; ``None`` uses 0.03. Validated over :data:`MIN_GAPS`.
+    gap_cap : float or None
+        Data-efficient variant only; ``None`` uses 0.1. Validated over :data:`GAP_CAPS`.
     C : float
         SVM regularisation (inverse strength), on standardised features.
     max_pairs : int
@@ -54,33 +56,36 @@ class RankingLearner(GoalLearner):
         Pairs trained on (one order).
     """
 
-    default_min_gap = 0.03
+    default_gap_cap = 0.1
 
-    def __init__(self, variant: str = "vanilla", min_gap: float | None = None, C: float = 1.0,
+    def __init__(self, variant: str = "vanilla", gap_cap: float | None = None, C: float = 1.0,
                  max_pairs: int = 20_000, random_state: int = 0):
         self.variant = variant
-        self.min_gap = min_gap
+        self.gap_cap = gap_cap
         self.C = C
         self.max_pairs = max_pairs
         self.random_state = random_state
 
     @classmethod
     def hyperparameter_grid(cls, variant):
-        return {"min_gap": list(MIN_GAPS)} if variant == "data_efficient" else {}
+        return {"gap_cap": list(GAP_CAPS)} if variant == "data_efficient" else {}
 
-    def _min_gap(self) -> float | None:
+    def _gap_cap(self) -> float | None:
         if self.variant == "vanilla":
-            if self.min_gap is not None:
+            if self.gap_cap is not None:
                 raise ValueError(
-                    f"RankingLearner: the vanilla variant uses every pair; min_gap={self.min_gap!r} "
+                    f"RankingLearner: the vanilla variant weighs every pair equally; gap_cap={self.gap_cap!r} "
                     "needs variant='data_efficient'"
                 )
             return None
-        return self.default_min_gap if self.min_gap is None else float(self.min_gap)
+        cap = self.default_gap_cap if self.gap_cap is None else float(self.gap_cap)
+        if not cap > 0:
+            raise ValueError(f"RankingLearner: gap_cap must be > 0, got {self.gap_cap!r}")
+        return cap
 
     def fit(self, table: GoalTable) -> "RankingLearner":
         X = self._fit_features(table)
-        min_gap = self._min_gap()
+        gap_cap = self._gap_cap()
         cost, keep = clean_costs(table)
         if not keep.any():
             raise ValueError("RankingLearner: every training run failed; nothing to fit")
@@ -99,7 +104,7 @@ class RankingLearner(GoalLearner):
             second.append(rows[j])
             gap.append(np.abs(c[i] - c[j]) / unit)
         i, j, gap = (np.concatenate(a) for a in (first, second, gap))
-        use = gap > 0 if min_gap is None else (gap > 0) & (gap >= min_gap)
+        use = gap > 0  # a tie states no preference
         i, j, gap = i[use], j[use], gap[use]
         if len(i) > self.max_pairs:
             pick = np.sort(np.random.default_rng(self.random_state).choice(len(i), self.max_pairs, replace=False))
@@ -111,7 +116,7 @@ class RankingLearner(GoalLearner):
 
         D = Z[i] - Z[j]
         y = np.where(cost[i] > cost[j], 1, -1)
-        weight = np.ones(len(i)) if min_gap is None else np.minimum(gap, 1.0)
+        weight = np.ones(len(i)) if gap_cap is None else np.minimum(gap / gap_cap, 1.0)
         weight = weight / weight.mean()
         svc = LinearSVC(C=self.C, fit_intercept=False, dual="auto", max_iter=20_000,
                         random_state=self.random_state)
