@@ -163,9 +163,10 @@ class CollisionChecker:
         rows = []
         a, b = self._box_arrays, self._cyl_arrays
         if len(a.box_half):
-            rows.append(box_sdf(a.box_rotation, a.box_position, a.box_half, points)[0])
+            rows.append(box_sdf(a.box_rotation, a.box_position, a.box_half, points, gradient=False))
         if len(b.cyl_radius):
-            rows.append(cylinder_sdf(b.cyl_rotation, b.cyl_position, b.cyl_radius, b.cyl_half_height, points)[0])
+            rows.append(cylinder_sdf(b.cyl_rotation, b.cyl_position, b.cyl_radius, b.cyl_half_height, points,
+                                     gradient=False))
         d = np.concatenate(rows, axis=0)
         out = np.empty_like(d)
         out[self._prim_order] = d
@@ -236,6 +237,27 @@ class CollisionChecker:
             if hits or self_hits:
                 return int(t)
         return -1
+
+    def links_colliding_objects(self, link_poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[str]:
+        """Scene primitives touched by some of the links placed at given world poses (R, p), e.g.
+        the hand at a grasp pose before any IK is solved."""
+        g = self.geometry
+        ks = [g.links.index(link) for link in link_poses]
+        R = np.array([np.asarray(v[0], dtype=float) for v in link_poses.values()])
+        P = np.array([np.asarray(v[1], dtype=float) for v in link_poses.values()])
+        sel = [np.nonzero(g.sphere_link == k)[0] for k in ks]
+        owner = np.concatenate([np.full(len(s), i) for i, s in enumerate(sel)])
+        idx = np.concatenate(sel)
+        pts = np.einsum("sij,sj->si", R[owner], g.sphere_local[idx]) + P[owner]
+        near = self._prim_distances(pts) - g.sphere_bound[idx] <= 0.0          # (prims, spheres)
+        hits: set[int] = set()
+        for i, k in enumerate(ks):
+            cand = [j for j in np.nonzero(near[:, owner == i].any(axis=1))[0] if j not in hits]
+            if not cand:
+                continue
+            g.objects[k].setTransform(fcl.Transform(R[i], P[i]))
+            hits.update(int(j) for j in cand if _collide(g.objects[k], self.scene_objects[j]))
+        return [self.names[j] for j in sorted(hits)]
 
     def trajectory_collision_free(self, trajectory, max_step: float = 0.02, include_target: bool = True,
                                   self_collision: bool = True) -> bool:

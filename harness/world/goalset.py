@@ -17,6 +17,7 @@ the reason recorded.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +29,10 @@ from harness.world.ik import solve_ik
 E_Z = np.array([0.0, 0.0, 1.0])
 RESIDUAL_TOL = 1e-4
 IK_TOL = 1e-6
+# a goal set runs up to K x restarts x 2 solves: give up early on attempts that stall (measured on
+# the Fig. 9 splits: the same goals as 150 iterations / 15-step stall window at ~60 % of the time)
+IK_MAX_ITERATIONS = 80
+IK_STALL_WINDOW = 8
 
 
 def yaw_samples(n_yaw: int) -> np.ndarray:
@@ -119,12 +124,17 @@ class GoalSet:
         return np.array([g.q for g in self.goals])
 
 
+def _reason_of(hit: list[str]) -> str:
+    # the table and the clutter before the target: those are the reasons a user can act on
+    return f"collision:{sorted(hit, key=lambda n: (n == 'target', n))[0]}"
+
+
 def _collision_reason(checker: CollisionChecker, q) -> str | None:
+    if not checker.in_collision(q):
+        return None
     hit = checker.colliding_objects(q)
     if hit:
-        # the table and the clutter before the target: those are the reasons a user can act on
-        order = sorted(hit, key=lambda n: (n == "target", n))
-        return f"collision:{order[0]}"
+        return _reason_of(hit)
     if checker.self_collisions(q):
         return "self_collision"
     return None
@@ -141,17 +151,68 @@ def ik_seeds(robot, start, yaw_index: int, ik_restarts: int, seed: int) -> np.nd
     return np.array(seeds[:ik_restarts])
 
 
+@functools.lru_cache(maxsize=16)
+def _grasp_geometry(robot, frame: str) -> "_GraspGeometry":
+    return _GraspGeometry(robot, frame)
+
+
+class _GraspGeometry:
+    """What the grasp pose alone decides, before any IK: the poses of the links rigidly attached
+    to the grasp frame (hand, fingers, last link) and a reach bound of the grasp joint."""
+
+    def __init__(self, robot, frame: str):
+        m = robot.model
+        f = m.frames[m.getFrameId(frame)]
+        joint = f.parentJoint
+        inv_grasp = np.linalg.inv(f.placement.homogeneous)
+        self.rigid = {}
+        for link in robot.collision_links:
+            lf = m.frames[m.getFrameId(link)]
+            if lf.parentJoint == joint:
+                self.rigid[link] = inv_grasp @ lf.placement.homogeneous     # link in the grasp frame
+        self.joint_in_grasp = inv_grasp                                      # grasp joint frame in the grasp frame
+        ch = robot.chain
+        # joint 1's origin does not move; every later offset adds at most its length
+        self.anchor = ch.placement[0][:3, 3].copy()
+        self.reach = float(sum(np.linalg.norm(ch.placement[i][:3, 3]) for i in range(1, joint)))
+
+    def link_poses(self, R: np.ndarray, p: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, p
+        return {link: ((T @ M)[:3, :3], (T @ M)[:3, 3]) for link, M in self.rigid.items()}
+
+    def within_reach(self, R: np.ndarray, p: np.ndarray) -> bool:
+        origin = R @ self.joint_in_grasp[:3, 3] + p
+        return bool(np.linalg.norm(origin - self.anchor) <= self.reach + 1e-9)
+
+
 def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds) -> tuple[np.ndarray | None, str]:
     """A collision-free IK solution at ``yaw`` from the first seed that gives one, or the reason
-    there is none (the first collision met, else ``unreachable``)."""
+    there is none (a collision met, else ``unreachable``).
+
+    Both hand orientations (``flip``) satisfy h. An orientation whose hand and fingers already hit
+    the scene at the grasp pose, or whose wrist is beyond the arm's reach, is ruled out before IK.
+    """
+    geo = _grasp_geometry(robot, region.frame)
     reason = None
-    for q0 in seeds:
-        # both hand orientations satisfy h; try first the one the seed's hand is nearer to
+    flips = []
+    for flip in (False, True):
+        R, p = region.pose(yaw, flip=flip)
+        if not geo.within_reach(R, p):
+            continue
+        hit = checker.links_colliding_objects(geo.link_poses(R, p))
+        if hit:
+            reason = reason or _reason_of(hit)
+            continue
+        flips.append(flip)
+    for q0 in seeds if flips else ():
+        # try first the hand orientation the seed is nearer to
         R0, _ = robot.frame_pose(q0, region.frame)
-        near = bool(R0[2, 0] < 0.0)
-        for flip in (near, not near):
+        order = sorted(flips, key=lambda f: f != bool(R0[2, 0] < 0.0))
+        for flip in order:
             R, p = region.pose(yaw, flip=flip)
-            res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL)
+            res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL,
+                           max_iterations=IK_MAX_ITERATIONS, stall_window=IK_STALL_WINDOW)
             if not res.success or np.linalg.norm(region.residual(robot, res.q)) >= RESIDUAL_TOL:
                 continue
             why = _collision_reason(checker, res.q)

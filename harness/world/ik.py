@@ -48,7 +48,7 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
     eye6 = np.eye(6)
     err_norm = np.inf
     for it in range(max_iterations):
-        pin.forwardKinematics(model, data, q)
+        pin.computeJointJacobians(model, data, q)   # also does the forward kinematics
         oMf = pin.updateFramePlacement(model, data, fid)
         fMd = oMf.actInv(oMdes)
         err = pin.log6(fMd).vector
@@ -58,7 +58,6 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
         history.append(err_norm)
         if len(history) > stall_window and err_norm > 0.99 * history[-stall_window - 1]:
             break
-        pin.computeJointJacobians(model, data, q)
         # d err / d q (the sign convention of pinocchio's inverse-geometry example)
         J = -pin.Jlog6(fMd.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
         dq = -J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
@@ -67,3 +66,4 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
             dq *= max_step / step
         q = np.clip(q + dq, robot.lower, robot.upper)
     return IKResult(q, err_norm, len(history), False)
+

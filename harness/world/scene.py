@@ -61,27 +61,35 @@ class SceneArrays:
     cyl_half_height: np.ndarray   # (nc,)
 
 
-def box_sdf(rot, pos, half, points) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (nb,N) and world gradient (nb,N,3) of boxes at points (N,3)."""
-    local = np.einsum("bji,bnj->bni", rot, points[None, :, :] - pos[:, None, :])  # R^T (p - c)
+def box_sdf(rot, pos, half, points, gradient: bool = True):
+    """Signed distance (nb,N) and world gradient (nb,N,3) of boxes at points (N,3)
+    (only the distance if not ``gradient``)."""
+    local = (points[None, :, :] - pos[:, None, :]) @ rot             # rows: R^T (p - c)
     q = np.abs(local) - half[:, None, :]
     outside = np.maximum(q, 0.0)
-    dout = np.linalg.norm(outside, axis=2)
+    dout = np.sqrt(np.einsum("bni,bni->bn", outside, outside))
     qmax = q.max(axis=2)
     d = dout + np.minimum(qmax, 0.0)
+    if not gradient:
+        return d
     sgn = np.where(local >= 0.0, 1.0, -1.0)
     g_out = sgn * outside / np.where(dout > 0.0, dout, 1.0)[..., None]
     face = np.argmax(q, axis=2)
     g_in = np.zeros_like(local)
     np.put_along_axis(g_in, face[..., None], np.take_along_axis(sgn, face[..., None], axis=2), axis=2)
     g_local = np.where((dout > 0.0)[..., None], g_out, g_in)
-    return d, np.einsum("bij,bnj->bni", rot, g_local)
+    return d, g_local @ rot.transpose(0, 2, 1)
 
 
-def cylinder_sdf(rot, pos, radius, half_height, points) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (nc,N) and world gradient (nc,N,3) of capped cylinders (local z axis)."""
-    local = np.einsum("cji,cnj->cni", rot, points[None, :, :] - pos[:, None, :])
-    rho = np.linalg.norm(local[..., :2], axis=2)
+def cylinder_sdf(rot, pos, radius, half_height, points, gradient: bool = True):
+    """Signed distance (nc,N) and world gradient (nc,N,3) of capped cylinders (local z axis)
+    (only the distance if not ``gradient``)."""
+    local = (points[None, :, :] - pos[:, None, :]) @ rot
+    rho = np.hypot(local[..., 0], local[..., 1])
+    if not gradient:
+        q0 = rho - radius[:, None]
+        q1 = np.abs(local[..., 2]) - half_height[:, None]
+        return np.hypot(np.maximum(q0, 0.0), np.maximum(q1, 0.0)) + np.minimum(np.maximum(q0, q1), 0.0)
     # on the axis the radial direction is undefined; any horizontal unit vector is a subgradient
     safe = rho > 1e-12
     u = np.where(safe[..., None], local[..., :2] / np.where(safe, rho, 1.0)[..., None], np.array([1.0, 0.0]))
@@ -96,7 +104,7 @@ def cylinder_sdf(rot, pos, radius, half_height, points) -> tuple[np.ndarray, np.
     g_r = np.where(dout > 0.0, o0 * inv, np.where(side, 1.0, 0.0))
     g_z = np.where(dout > 0.0, o1 * inv, np.where(side, 0.0, 1.0)) * sz
     g_local = np.concatenate([g_r[..., None] * u, g_z[..., None]], axis=2)
-    return d, np.einsum("cij,cnj->cni", rot, g_local)
+    return d, g_local @ rot.transpose(0, 2, 1)
 
 
 def arrays_signed_distance_and_gradient(arr: SceneArrays, points) -> tuple[np.ndarray, np.ndarray]:
