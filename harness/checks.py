@@ -114,6 +114,10 @@ def synthetic_goal_table(
     return GoalTable(frame, tuple(f"x{i}" for i in range(n_features)), trajectory)
 
 
+_HIDDEN_HINT = (" (at test time the rows carry no outcome columns — cost, status, run_key ... — "
+                "unless the class sets needs_outcomes = True)")
+
+
 def _fail(where: str, message: str) -> None:
     raise AssertionError(f"{where}: {message}")
 
@@ -157,13 +161,18 @@ def _run_choices(est: Learner, rows: list[GoalTable], seed: int, where: str):
             s = est.score(sub)
         except NotImplementedError:
             s = None
+        except Exception as exc:
+            _fail(where, f"score raised {type(exc).__name__}: {exc}{_HIDDEN_HINT}")
         if s is not None:
             s = np.asarray(s, dtype=float)
             if s.shape != (n,):
                 _fail(where, f"score returned shape {s.shape} for {n} rows; expected ({n},)")
             if np.isnan(s).any():
                 _fail(where, "score returned NaN (lower must mean better for every row)")
-        choice = est.choose(sub, np.random.default_rng([seed, i]))
+        try:
+            choice = est.choose(sub, np.random.default_rng([seed, i]))
+        except Exception as exc:
+            _fail(where, f"choose raised {type(exc).__name__}: {exc}{_HIDDEN_HINT}")
         if not isinstance(choice, Choice):
             _fail(where, f"choose must return harness.api.Choice, got {type(choice).__name__}")
         if (choice.row is None) == (choice.init_trajectory is None):
@@ -258,7 +267,12 @@ def check_learner(
 
         train_before = train.frame.copy(deep=True)
         attrs_before = set(vars(est))
-        if est.fit(train) is not est:
+        try:
+            fitted = est.fit(train)
+        except Exception as exc:
+            _fail(where, f"fit raised {type(exc).__name__}: {exc} (the table has failed runs with NaN costs "
+                         "and a situation where every run failed)")
+        if fitted is not est:
             _fail(where, "fit must return self")
         try:
             pd.testing.assert_frame_equal(train.frame, train_before)
