@@ -15,7 +15,8 @@ broken rule. :func:`synthetic_goal_table` builds such tables for tests with know
 from __future__ import annotations
 
 import copy
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -122,6 +123,16 @@ def _fail(where: str, message: str) -> None:
     raise AssertionError(f"{where}: {message}")
 
 
+def _call(where: str, what: str, hint: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """Call a learner method; any exception it raises is a contract failure, reported as one."""
+    try:
+        return fn(*args)
+    except AssertionError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a third-party learner may raise anything
+        _fail(where, f"{what} raised {type(exc).__name__}: {exc}{hint}")
+
+
 def _same_choice(a: Choice, b: Choice) -> bool:
     if a.row != b.row:
         return False
@@ -133,8 +144,8 @@ def _same_choice(a: Choice, b: Choice) -> bool:
 def _params_equal(a: dict[str, Any], b: dict[str, Any]) -> bool:
     if a.keys() != b.keys():
         return False
-    for k in a:
-        x, y = a[k], b[k]
+    for k, x in a.items():
+        y = b[k]
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             if not np.array_equal(x, y):
                 return False
@@ -158,21 +169,18 @@ def _run_choices(est: Learner, rows: list[GoalTable], seed: int, where: str):
         before = sub.frame.copy(deep=True)
         n = len(sub.frame)
         try:
-            s = est.score(sub)
-        except NotImplementedError:
-            s = None
-        except Exception as exc:
-            _fail(where, f"score raised {type(exc).__name__}: {exc}{_HIDDEN_HINT}")
+            s = _call(where, "score", _HIDDEN_HINT, est.score, sub)
+        except AssertionError as exc:
+            if not isinstance(exc.__cause__ or exc.__context__, NotImplementedError):
+                raise
+            s = None  # score is optional for methods that do not rank goals
         if s is not None:
             s = np.asarray(s, dtype=float)
             if s.shape != (n,):
                 _fail(where, f"score returned shape {s.shape} for {n} rows; expected ({n},)")
             if np.isnan(s).any():
                 _fail(where, "score returned NaN (lower must mean better for every row)")
-        try:
-            choice = est.choose(sub, np.random.default_rng([seed, i]))
-        except Exception as exc:
-            _fail(where, f"choose raised {type(exc).__name__}: {exc}{_HIDDEN_HINT}")
+        choice = _call(where, "choose", _HIDDEN_HINT, est.choose, sub, np.random.default_rng([seed, i]))
         if not isinstance(choice, Choice):
             _fail(where, f"choose must return harness.api.Choice, got {type(choice).__name__}")
         if (choice.row is None) == (choice.init_trajectory is None):
@@ -247,10 +255,8 @@ def check_learner(
         p = est.get_params(deep=False)
         if "variant" in p and p["variant"] != v:
             _fail(where, f"__init__ must store variant verbatim; get_params()['variant'] = {p['variant']!r}")
-        try:
-            twin = clone(est)
-        except Exception as exc:  # sklearn raises RuntimeError when __init__ alters a parameter
-            _fail(where, f"sklearn.base.clone failed ({type(exc).__name__}: {exc}); __init__ must only store its keyword arguments")
+        # sklearn raises RuntimeError when __init__ alters a parameter
+        twin = _call(where, "sklearn.base.clone", "; __init__ must only store its keyword arguments", clone, est)
         if not _params_equal(twin.get_params(deep=False), p):
             _fail(where, "clone(estimator).get_params() differs from get_params()")
         if est.set_params(**p) is not est or not _params_equal(est.get_params(deep=False), p):
@@ -267,11 +273,8 @@ def check_learner(
 
         train_before = train.frame.copy(deep=True)
         attrs_before = set(vars(est))
-        try:
-            fitted = est.fit(train)
-        except Exception as exc:
-            _fail(where, f"fit raised {type(exc).__name__}: {exc} (the table has failed runs with NaN costs "
-                         "and a situation where every run failed)")
+        fitted = _call(where, "fit", " (the table has failed runs with NaN costs and a situation where every "
+                       "run failed)", est.fit, train)
         if fitted is not est:
             _fail(where, "fit must return self")
         try:
@@ -304,9 +307,6 @@ def check_learner(
             setting = {key: values[pick] for key, values in grid.items()}
             if setting:
                 tuned = clone(est).set_params(**setting)
-                try:
-                    tuned.fit(train)
-                except Exception as exc:
-                    _fail(where, f"fit failed with grid setting {setting}: {type(exc).__name__}: {exc}")
+                _call(where, f"fit with grid setting {setting}", "", tuned.fit, train)
                 _run_choices(tuned, rows[:2], seed, f"{where} with {setting}")
     return variants

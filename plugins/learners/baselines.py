@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from harness_plugins.learners._common import clean_costs, situation_codes
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable, Learner
-from harness_plugins.learners._common import clean_costs, situation_codes
 
 
 def raw_column(frame: pd.DataFrame, column: str) -> np.ndarray:
@@ -65,7 +65,7 @@ class RandomGoal(Baseline):
         self.free_column = free_column
         self.random_state = random_state
 
-    def fit(self, table: GoalTable) -> "RandomGoal":
+    def fit(self, table: GoalTable) -> RandomGoal:
         self._check_variant()
         self.uses_free_column_ = self.free_column is not None and (
             self.free_column in table.frame.columns or f"raw_{self.free_column}" in table.frame.columns
@@ -150,7 +150,7 @@ class NearestNeighbour(_NearestSituation):
     run_keys_ : array of str
     """
 
-    def fit(self, table: GoalTable) -> "NearestNeighbour":
+    def fit(self, table: GoalTable) -> NearestNeighbour:
         if table.trajectory is None:
             raise ValueError("NearestNeighbour needs table.trajectory to load the training trajectories")
         if "run_key" not in table.frame.columns:
@@ -172,7 +172,7 @@ class NearestNeighbourGoal(_NearestSituation):
     """Reuse the nearest training situation's best goal: the row with its ``yaw_index`` if the test
     goal set has it, else the row whose yaw is circularly closest to its yaw."""
 
-    def fit(self, table: GoalTable) -> "NearestNeighbourGoal":
+    def fit(self, table: GoalTable) -> NearestNeighbourGoal:
         self._fit_situations(table)
         return self
 
@@ -200,7 +200,7 @@ class Oracle(Baseline):
         self.variant = variant
         self.random_state = random_state
 
-    def fit(self, table: GoalTable) -> "Oracle":
+    def fit(self, table: GoalTable) -> Oracle:
         self._check_variant()
         self.n_train_rows_ = len(table.frame)
         return self
@@ -222,7 +222,7 @@ class _ColumnHeuristic(Baseline):
         self.variant = variant
         self.random_state = random_state
 
-    def fit(self, table: GoalTable) -> "_ColumnHeuristic":
+    def fit(self, table: GoalTable) -> _ColumnHeuristic:
         self._check_variant()
         raw_column(table.frame, self.column)  # fail at fit, not at the first choice
         self.column_ = self.column

@@ -6,14 +6,14 @@ import warnings
 
 import numpy as np
 import scipy.optimize
+from harness_plugins.learners._common import CostRegressor, fit_scaler
 from sklearn.exceptions import ConvergenceWarning
-from threadpoolctl import threadpool_limits
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+from threadpoolctl import threadpool_limits
 
 from harness import hookimpl
 from harness.api import GoalTable
-from harness_plugins.learners._common import CostRegressor, fit_scaler
 
 TRUNCATE_QUANTILES = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
 # L-BFGS-B iterations of the marginal-likelihood fit: bounds the worst case (a flat likelihood
@@ -86,13 +86,13 @@ class GaussianProcess(CostRegressor):
     def hyperparameter_grid(cls, variant):
         return {"truncate_quantile": list(TRUNCATE_QUANTILES)} if variant == "data_efficient" else {}
 
-    def fit(self, table: GoalTable) -> "GaussianProcess":
+    def fit(self, table: GoalTable) -> GaussianProcess:
         # Cholesky factors of a few hundred rows are several times faster on one BLAS thread than on
         # threads competing with the harness's own worker processes.
         with threadpool_limits(limits=1, user_api="blas"):
             return self._fit(table)
 
-    def _fit(self, table: GoalTable) -> "GaussianProcess":
+    def _fit(self, table: GoalTable) -> GaussianProcess:
         X, y = self._targets(table)
         rng = np.random.default_rng(self.random_state)
         if len(X) > self.max_samples:

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
-from harness import hookimpl
-from harness.api import GoalTable
 from harness_plugins.learners._common import (
     GoalLearner,
     clean_costs,
@@ -13,6 +10,9 @@ from harness_plugins.learners._common import (
     padded_index,
     situation_codes,
 )
+
+from harness import hookimpl
+from harness.api import GoalTable
 
 REGULARIZATIONS = [1e-3, 3e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0]
 
@@ -71,7 +71,7 @@ class IocLearner(GoalLearner):
     def hyperparameter_grid(cls, variant):
         return {"regularization": list(REGULARIZATIONS)} if variant == "data_efficient" else {}
 
-    def fit(self, table: GoalTable) -> "IocLearner":
+    def fit(self, table: GoalTable) -> IocLearner:
         X = self._fit_features(table)
         lam = float(self.regularization)
         if not lam > 0:

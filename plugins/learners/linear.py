@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from harness_plugins.learners._common import CostRegressor
 
 from harness import hookimpl
 from harness.api import GoalTable
-from harness_plugins.learners._common import CostRegressor
 
 TRUNCATE_QUANTILES = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
 
@@ -43,7 +43,7 @@ class LinearRegression(CostRegressor):
     def hyperparameter_grid(cls, variant):
         return {"truncate_quantile": list(TRUNCATE_QUANTILES)} if variant == "data_efficient" else {}
 
-    def fit(self, table: GoalTable) -> "LinearRegression":
+    def fit(self, table: GoalTable) -> LinearRegression:
         X, y = self._targets(table)
         F = np.column_stack([X, np.ones(len(X))])
         # lstsq returns the minimum-norm solution, i.e. pinv(F) @ C, without forming the pseudo-inverse.

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from harness_plugins.learners._common import CostRegressor, fit_scaler
 
 from harness import hookimpl
 from harness.api import GoalTable
-from harness_plugins.learners._common import CostRegressor, fit_scaler
 
 HIDDEN_SIZES = [8, 16, 32]
 WEIGHT_DECAYS = [1e-3, 1e-2, 1e-1]
@@ -70,7 +70,7 @@ class NeuralNet(CostRegressor):
             grid["truncate_quantile"] = list(TRUNCATE_QUANTILES)
         return grid
 
-    def fit(self, table: GoalTable) -> "NeuralNet":
+    def fit(self, table: GoalTable) -> NeuralNet:
         X, y = self._targets(table)
         self.scaler_ = fit_scaler(X)
         self.y_mean_ = float(y.mean())

@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from sklearn.svm import LinearSVC
-
-from harness import hookimpl
-from harness.api import GoalTable
 from harness_plugins.learners._common import (
     GoalLearner,
     clean_costs,
@@ -14,6 +10,10 @@ from harness_plugins.learners._common import (
     padded_index,
     situation_codes,
 )
+from sklearn.svm import LinearSVC
+
+from harness import hookimpl
+from harness.api import GoalTable
 
 GAP_CAPS = [0.01, 0.03, 0.1, 0.3, 1.0]
 
@@ -83,7 +83,7 @@ class RankingLearner(GoalLearner):
             raise ValueError(f"RankingLearner: gap_cap must be > 0, got {self.gap_cap!r}")
         return cap
 
-    def fit(self, table: GoalTable) -> "RankingLearner":
+    def fit(self, table: GoalTable) -> RankingLearner:
         X = self._fit_features(table)
         gap_cap = self._gap_cap()
         cost, keep = clean_costs(table)
@@ -109,7 +109,7 @@ class RankingLearner(GoalLearner):
         if len(i) > self.max_pairs:
             pick = np.sort(np.random.default_rng(self.random_state).choice(len(i), self.max_pairs, replace=False))
             i, j, gap = i[pick], j[pick], gap[pick]
-        self.n_pairs_ = int(len(i))
+        self.n_pairs_ = len(i)
         if self.n_pairs_ == 0:
             self.coef_ = np.zeros(Z.shape[1])  # no preference seen: every goal scores the same
             return self

@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from sklearn.svm import LinearSVC
-
-from harness import hookimpl
-from harness.api import Choice, GoalTable
 from harness_plugins.learners._common import (
     GoalLearner,
     clean_costs,
@@ -14,6 +10,10 @@ from harness_plugins.learners._common import (
     situation_codes,
     situation_minimum,
 )
+from sklearn.svm import LinearSVC
+
+from harness import hookimpl
+from harness.api import Choice, GoalTable
 
 WITHIN_PCTS = [1, 2, 5, 10, 20, 50]
 
@@ -75,7 +75,7 @@ class SvmLearner(GoalLearner):
             raise ValueError(f"SvmLearner: within_pct must be >= 0, got {pct!r}")
         return cost <= best + np.abs(best) * pct / 100.0
 
-    def fit(self, table: GoalTable) -> "SvmLearner":
+    def fit(self, table: GoalTable) -> SvmLearner:
         X = self._fit_features(table)
         cost, keep = clean_costs(table)
         if not keep.any():

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from harness.api import GoalTable, Learner
 from harness.checks import synthetic_goal_table
 

@@ -5,9 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
-from harness.api import GoalTable
-from harness.checks import synthetic_goal_table
 from harness_plugins.learners.baselines import (
     CheapestStraightLine,
     NearestNeighbour,
@@ -16,6 +13,9 @@ from harness_plugins.learners.baselines import (
     RandomGoal,
     ShortestDistance,
 )
+
+from harness.api import GoalTable
+from harness.checks import synthetic_goal_table
 
 
 def situations(table: GoalTable, outcomes: bool = False) -> list[GoalTable]:

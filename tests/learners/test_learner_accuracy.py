@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
 from harness_plugins.learners.baselines import RandomGoal
 from harness_plugins.learners.gaussian_process import GaussianProcess
 from harness_plugins.learners.ioc import IocLearner
@@ -74,7 +73,7 @@ def test_regressors_score_is_their_predicted_cost(linear_tables):
 
 
 def test_ioc_data_efficient_margin_is_the_nonnegative_cost_difference(linear_tables):
-    train, test = linear_tables
+    train, _ = linear_tables
     ioc = IocLearner(variant="data_efficient").fit(train)
     # With the paper's printed sign (a margin <= 0) w = 0 already satisfies every constraint and
     # nothing is learned; with U(g) - U(g_exp) >= 0 the expert of every training situation is recovered.
@@ -176,9 +175,9 @@ def test_failed_runs_count_as_the_worst_goal():
 
 def test_clean_costs_imputes_the_situation_worst_and_skips_all_failed_situations():
     import pandas as pd
+    from harness_plugins.learners._common import clean_costs
 
     from harness.api import GoalTable
-    from harness_plugins.learners._common import clean_costs
 
     frame = pd.DataFrame({
         "situation_id": ["a", "a", "a", "b", "b", "c"],
