@@ -15,8 +15,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness.report.render import (
-    BEST_RGBA, CHOSEN_RGBA, DEFAULT_CAMERA, GHOST_RGBA, UNCOLOURED_RGBA, WORST_RGBA, Camera, Rgba, annotate,
-    cost_colours, render_scene, to_png,
+    BEST_RGBA,
+    CHOSEN_RGBA,
+    DEFAULT_CAMERA,
+    GHOST_RGBA,
+    NATURAL_RGBA,
+    UNCOLOURED_RGBA,
+    WORST_RGBA,
+    Camera,
+    Rgba,
+    annotate,
+    cost_colours,
+    render_scene,
+    to_png,
 )
 
 log = logging.getLogger("harness")
@@ -102,12 +113,13 @@ def goals_picture(situation, goals, title: str, note: str = "") -> Picture:
     cost = goals["cost"].to_numpy(dtype=float)
     colours = cost_colours(cost)
     pic = Picture(title, [(start, None)] + [(q, c) for q, c in zip(goals["q"], colours)],
-                  [("start configuration", None)])
+                  [("start configuration", NATURAL_RGBA)])
     ok = np.isfinite(cost)
     if ok.any():
         lo, hi = int(np.nanargmin(cost)), int(np.nanargmax(cost))
-        pic.legend.append((f"best goal: yaw #{goals['yaw_index'].iloc[lo]}, final cost {cost[lo]:.4g}", BEST_RGBA))
-        pic.legend.append((f"worst goal: yaw #{goals['yaw_index'].iloc[hi]}, final cost {cost[hi]:.4g}", WORST_RGBA))
+        yaw = goals["yaw_index"].to_numpy()
+        pic.legend.append((f"best goal: yaw #{yaw[lo]}, final cost {cost[lo]:.4g}", BEST_RGBA))
+        pic.legend.append((f"worst goal: yaw #{yaw[hi]}, final cost {cost[hi]:.4g}", WORST_RGBA))
         if not ok.all():
             pic.legend.append((f"{int((~ok).sum())} goals whose run failed", UNCOLOURED_RGBA))
     else:
@@ -124,7 +136,7 @@ def choice_picture(situation, goals, choice, label: str, trajectory: np.ndarray 
     optimizer a trajectory, so its final configuration stands for the choice).
     """
     start = np.asarray(situation.start, dtype=float)
-    pic = Picture(title, [(start, None)], [("start configuration", None)])
+    pic = Picture(title, [(start, None)], [("start configuration", NATURAL_RGBA)])
     if note:
         pic.notes.append(note)
     if all_goals and len(goals):
@@ -189,26 +201,30 @@ def load_trajectory(store, run_key) -> tuple[np.ndarray | None, str]:
 # ---------------------------------------------------------------------------------------------
 def _is_oracle(method: str) -> bool:
     """The oracle sees the outcomes: its choice is the best goal by definition, not worth a picture."""
+    from harness.errors import UnknownPluginError
     from harness.plugins import get_plugin_manager
 
     try:
-        return bool(getattr(get_plugin_manager().get("learners", method).factory, "needs_outcomes", False))
-    except Exception:  # an unregistered name (e.g. results loaded from elsewhere) is not the oracle
+        factory = get_plugin_manager().get("learners", method).factory
+    except UnknownPluginError:  # results of a learner not installed here
         return method == "oracle"
+    return bool(getattr(factory, "needs_outcomes", False))
 
 
 def best_method(experiment):
     """The method (not the oracle) with the lowest mean loss over min; ``None`` if none was scored."""
     from harness.evaluation import mean_loss
 
-    scored = [(mean_loss(m.choices), i, m) for i, m in enumerate(experiment.methods) if not _is_oracle(m.method)]
+    scored = [(mean_loss(m.choices), i, m) for i, m in enumerate(experiment.methods)
+              if not _is_oracle(m.method)]
     scored = [s for s in scored if np.isfinite(s[0])]
     return min(scored, key=lambda s: (s[0], s[1]))[2] if scored else None
 
 
 def representative_choice(choices):
     """The scored test situation whose loss over min is the median one (the lower middle on ties)."""
-    scored = choices[~choices["excluded"].astype(bool) & np.isfinite(choices["loss_over_min_pct"].to_numpy(dtype=float))]
+    loss = choices["loss_over_min_pct"].to_numpy(dtype=float)
+    scored = choices[~choices["excluded"].astype(bool).to_numpy() & np.isfinite(loss)]
     if not len(scored):
         return None
     order = np.argsort(scored["loss_over_min_pct"].to_numpy(dtype=float), kind="stable")
@@ -252,8 +268,10 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
         if index < len(ws):
             w = ws[index]
             goals, note = situation_goals(w.situation, runs, w.goal_set)
-            pic = goals_picture(w.situation, goals, f"{w.situation.situation_id}: every goal by final cost", note)
+            title = f"{w.situation.situation_id}: every goal by final cost"
+            pic = goals_picture(w.situation, goals, title, note)
             images["fig4_scene.png"] = to_png(render_picture(pic, w.situation, robot, width, height))
         else:
-            log.warning("report: polar_situation %d is outside split %s (%d situations)", index, split, len(ws))
+            log.warning("report: polar_situation %d is outside split %s (%d situations)",
+                        index, split, len(ws))
     return images

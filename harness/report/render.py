@@ -23,8 +23,8 @@ Three entry points:
 from __future__ import annotations
 
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -35,13 +35,14 @@ MIN_WIDTH, MIN_HEIGHT = 640, 480
 # Colours (RGBA in [0, 1]). Goals use a green -> yellow -> red ramp of their final cost, so the
 # chosen goal and the trajectory's ghosts are blue to stand apart from it.
 TABLE_RGBA: Rgba = (0.62, 0.47, 0.33, 1.0)
-TARGET_RGBA: Rgba = (0.16, 0.36, 0.86, 1.0)
-OBSTACLE_RGBA: Rgba = (0.55, 0.57, 0.62, 1.0)
+TARGET_RGBA: Rgba = (0.98, 0.55, 0.05, 1.0)
+OBSTACLE_RGBA: Rgba = (0.40, 0.42, 0.47, 1.0)
 FLOOR_RGBA: Rgba = (0.90, 0.90, 0.88, 1.0)
 BEST_RGBA: Rgba = (0.10, 0.75, 0.20, 1.0)
 WORST_RGBA: Rgba = (0.90, 0.12, 0.10, 1.0)
 CHOSEN_RGBA: Rgba = (0.15, 0.45, 1.00, 1.0)
 UNCOLOURED_RGBA: Rgba = (0.62, 0.62, 0.62, 1.0)
+NATURAL_RGBA: Rgba = (0.96, 0.96, 0.96, 1.0)  # legend swatch of an untinted robot (its own colours)
 GHOST_RGBA: Rgba = (0.45, 0.70, 1.00, 0.40)  # alpha = opacity of the composited ghosts
 
 TINT_STRENGTH = 0.65  # share of the tint in a tinted link's colour; the rest keeps the link's shading
@@ -76,12 +77,12 @@ class Camera:
         return list(p.computeProjectionMatrixFOV(self.fov_deg, width / height, self.near, self.far))
 
 
-DEFAULT_CAMERA = Camera(eye=(1.30, -1.80, 1.60), target=(0.50, 0.0, 0.40), fov_deg=40.0)
-"""The fixed camera of every picture: beyond the table's front-right corner, 2.31 m from the point
-(0.5, 0, 0.4) it looks at (above the bottle's sampling area), seen 31 degrees from above and
-66 degrees to the robot's right of its forward (+x) axis, 40 degree vertical field of view. It
-frames the suite's default table (0.8 x 1.2 x 0.2 m centred at (0.75, 0, 0.1)), every bottle
-position the default splits sample and the arm's reach above the table."""
+DEFAULT_CAMERA = Camera(eye=(1.37, -2.07, 1.68), target=(0.45, 0.0, 0.32), fov_deg=40.0)
+"""The fixed camera of every picture: beyond the table's front-right corner, 2.65 m from the point
+(0.45, 0, 0.32) it looks at (the bottle's sampling area), 31 degrees above it and 66 degrees to the
+robot's right of its forward (+x) axis, with a 40 degree vertical field of view. At 4:3 it frames
+the suite's default table (0.8 x 1.2 x 0.2 m centred at (0.75, 0, 0.1)) whole, with a margin, and
+the arm's reach above it up to 1.15 m."""
 
 
 @dataclass(frozen=True)
@@ -140,7 +141,10 @@ def cost_colours(costs: Sequence[float]) -> list[Rgba]:
             out.append(UNCOLOURED_RGBA)
             continue
         t = 0.0 if hi <= lo else (float(v) - lo) / (hi - lo)
-        a, b, s = (np.array(BEST_RGBA), yellow, t / 0.5) if t <= 0.5 else (yellow, np.array(WORST_RGBA), (t - 0.5) / 0.5)
+        if t <= 0.5:
+            a, b, s = np.array(BEST_RGBA), yellow, t / 0.5
+        else:
+            a, b, s = yellow, np.array(WORST_RGBA), (t - 0.5) / 0.5
         out.append(tuple(float(x) for x in (1 - s) * a + s * b))  # type: ignore[arg-type]
     return out
 
@@ -234,7 +238,8 @@ def build_world(p, client: int, situation, robot, configurations: Sequence[tuple
     """Create the scene, the floor, the robots and the ghosts in ``client``; return their ids."""
     colours = {"table": TABLE_RGBA, "target": TARGET_RGBA}
     prims = _primitives(situation)
-    ids = {prim.name: _primitive_body(p, client, prim, colours.get(prim.name, OBSTACLE_RGBA)) for prim in prims}
+    ids = {prim.name: _primitive_body(p, client, prim, colours.get(prim.name, OBSTACLE_RGBA))
+           for prim in prims}
     # a thin floor under everything: depth cue and a shadow catcher, not part of the Scene
     fvis = p.createVisualShape(p.GEOM_BOX, halfExtents=[4.0, 4.0, 0.005], rgbaColor=FLOOR_RGBA,
                                physicsClientId=client)
@@ -263,7 +268,8 @@ def build_world(p, client: int, situation, robot, configurations: Sequence[tuple
 # ---------------------------------------------------------------------------------------------
 def _snapshot(p, client: int, width: int, height: int, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     _, _, rgba, _, seg = p.getCameraImage(
-        width, height, viewMatrix=camera.view_matrix(), projectionMatrix=camera.projection_matrix(width, height),
+        width, height, viewMatrix=camera.view_matrix(),
+        projectionMatrix=camera.projection_matrix(width, height),
         renderer=p.ER_TINY_RENDERER, shadow=0, lightDirection=[1.0, -0.6, 2.0], physicsClientId=client,
     )
     rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
@@ -306,7 +312,8 @@ def render_scene(situation, robot, configurations: Sequence[tuple[np.ndarray, Rg
     if client < 0:
         raise RuntimeError("pybullet could not start a DIRECT client")
     try:
-        ids = build_world(p, client, situation, robot, configurations, ghosts if len(ghosts) else None, camera)
+        ids = build_world(p, client, situation, robot, configurations, ghosts if len(ghosts) else None,
+                          camera)
         rgb, seg = _snapshot(p, client, width, height, camera)
         if ids.ghosts:
             mask = np.isin(seg, ids.ghosts)
@@ -345,8 +352,9 @@ def annotate(rgb: np.ndarray, title: str, legend: Sequence[tuple[str, Rgba | Non
     y += int(1.5 * size)
     for label, rgba in legend:
         if rgba is not None:
-            fill = tuple(int(round(255 * c)) for c in rgba[:3])
-            draw.rectangle([x, y + pad // 2, x + size - pad, y + size - pad // 2], fill=fill, outline=(40, 40, 40))
+            fill = tuple(round(255 * c) for c in rgba[:3])
+            draw.rectangle([x, y + pad // 2, x + size - pad, y + size - pad // 2], fill=fill,
+                           outline=(40, 40, 40))
         draw.text((x + size + pad, y), label, fill=(30, 30, 30), font=font)
         y += int(1.3 * size)
     for note in notes:

@@ -18,10 +18,23 @@ import numpy as np
 
 from harness.errors import BadInputError
 from harness.report.pictures import (
-    Picture, choice_picture, goals_picture, load_trajectory, render_picture, situation_goals,
+    Picture,
+    choice_picture,
+    goals_picture,
+    load_trajectory,
+    render_picture,
+    situation_goals,
 )
 from harness.report.render import (
-    DEFAULT_CAMERA, MIN_HEIGHT, MIN_WIDTH, Camera, build_world, ghost_waypoints, set_configuration, to_png,
+    DEFAULT_CAMERA,
+    MIN_HEIGHT,
+    MIN_WIDTH,
+    NATURAL_RGBA,
+    Camera,
+    build_world,
+    ghost_waypoints,
+    set_configuration,
+    to_png,
 )
 
 
@@ -75,8 +88,9 @@ def select_choice(choices, method: str, situation_id: str, experiment: str | Non
         raise BadInputError(f"{method!r} made no choice in {situation_id} ({where}); it chose in the test "
                             f"situations of split(s): {', '.join(tested) or 'none'}")
     if "experiment" in here.columns and here["experiment"].nunique() > 1:
+        names = ", ".join(sorted(here["experiment"].astype(str).unique()))
         raise BadInputError(f"{situation_id} is a test situation of several experiments in {where}; pass "
-                            f"--experiment with one of: {', '.join(sorted(here['experiment'].astype(str).unique()))}")
+                            f"--experiment with one of: {names}")
     return here.iloc[0]
 
 
@@ -90,39 +104,42 @@ def _open_store(cache_dir):
     return Store.open(path), ""
 
 
+def check_situation(suite, split: str, index: int, where: str) -> None:
+    """A clear error for a split the suite lacks or a situation index outside it."""
+    if split not in suite.splits:
+        raise BadInputError(f"{where}: no split {split!r}; splits: {', '.join(suite.splits)}")
+    count = suite.splits[split].count
+    if not 0 <= index < count:
+        raise BadInputError(f"situation {index} is out of range: split {split!r} of {where} has {count} "
+                            f"situations (0..{count - 1})")
+
+
 def _situation(suite, split: str, index: int, robot):
-    from harness.world.situations import sample_situations
+    """Situation ``index`` of the split, sampled exactly as ``harness run`` samples it."""
+    from harness.world.situations import check_split, sample_situation
 
-    situations = sample_situations(split, suite.splits[split], robot)
-    if not 0 <= index < len(situations):
-        raise BadInputError(f"situation {index} is out of range: split {split!r} has {len(situations)} "
-                            f"situations (0..{len(situations) - 1})")
-    return situations[index]
-
-
-def _goal_set(suite, situation, robot):
-    """The situation's goal set, built exactly as ``harness run`` builds it (same IK seed)."""
-    from harness.world.goalset import build_goal_set
-
-    spec = suite.task.goal_set
-    return build_goal_set(robot, situation.scene(), np.asarray(situation.start), n_yaw=spec.yaw_samples,
-                          grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
-                          seed=int(situation.key()[:8], 16))
+    spec = suite.splits[split]
+    check_split(split, spec, robot)
+    return sample_situation(split, spec, robot, index)
 
 
 def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: bool, run_dir: Path,
                       cache_dir, experiment: str | None) -> Picture:
     """What ``harness render`` shows (see :data:`render_command`)."""
+    from harness.world.situations import goal_set_for
+
     sid = situation.situation_id
     runs = _read_table(run_dir, "runs") if run_dir.is_dir() else None
     if method is None:
         if not goals_flag:
             return Picture(f"{suite.name}: {sid}, start configuration",
-                           [(np.asarray(situation.start, dtype=float), None)], [("start configuration", None)])
+                           [(np.asarray(situation.start, dtype=float), None)],
+                           [("start configuration", NATURAL_RGBA)])
         goals, note = situation_goals(situation, runs)
         if not len(goals):  # no runs to read the goals from: solve the IK as the run would
-            note = note if runs is not None else f"no run table in {run_dir}"
-            goals, _ = situation_goals(situation, None, _goal_set(suite, situation, robot))
+            if runs is None:
+                note = f"no runs.csv in {run_dir} (pass --run DIR of a finished run)"
+            goals, _ = situation_goals(situation, None, goal_set_for(situation, robot, suite.task.goal_set))
         return goals_picture(situation, goals, f"{suite.name}: {sid}, every goal by final cost", note)
 
     choices = _read_table(run_dir, "choices") if run_dir.is_dir() else None
@@ -141,7 +158,7 @@ def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: b
         if store is not None:
             store.close()
     name, variant = _parse_method(method)
-    variant = variant or (str(choice.get("variant") or "") if str(choice.get("variant")) != "nan" else "")
+    variant = variant or str(choice.get("variant", ""))  # select_choice made a missing variant ""
     label = f"{name} ({variant})" if variant else name
     exp = f"{choice['experiment']}: " if "experiment" in choice.index else ""
     return choice_picture(situation, goals, choice, label, trajectory, f"{suite.name} {exp}{sid}, {label}",
@@ -154,7 +171,8 @@ def _has_display() -> bool:
     return True  # macOS and Windows always have a window system
 
 
-def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA, step_s: float = 0.04) -> None:
+def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA,
+             step_s: float = 0.04) -> None:
     """pybullet's GUI with the picture's scene; the robot at its start replays the ghosted trajectory.
 
     Runs until the window is closed (or Ctrl-C).
@@ -174,7 +192,8 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
         dist = float(np.linalg.norm(view))
         p.resetDebugVisualizerCamera(
             cameraDistance=dist, cameraYaw=float(np.degrees(np.arctan2(view[1], view[0]))) + 90.0,
-            cameraPitch=-float(np.degrees(np.arcsin(view[2] / dist))), cameraTargetPosition=list(camera.target),
+            cameraPitch=-float(np.degrees(np.arcsin(view[2] / dist))),
+            cameraTargetPosition=list(camera.target),
             physicsClientId=client,
         )
         y = 1.0
@@ -212,16 +231,12 @@ def _render_main(suite_path, split, index, method, experiment, goals_flag, run_d
         raise BadInputError("--gui needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
                             "render to a file with --out instead")
     suite = load_suite(suite_path, plugins=get_plugin_manager(strict=strict_plugins or None))
-    if split not in suite.splits:
-        raise BadInputError(f"{suite_path}: no split {split!r}; splits: {', '.join(suite.splits)}")
-    count = suite.splits[split].count
-    if not 0 <= index < count:  # checked before the robot model (slow to import) is loaded
-        raise BadInputError(f"situation {index} is out of range: split {split!r} has {count} situations "
-                            f"(0..{count - 1})")
+    check_situation(suite, split, index, suite_path)  # before the robot model, slow to import, loads
     from harness.world.robot import available_robots, load_robot
 
     if suite.robot not in available_robots():
-        raise BadInputError(f"{suite_path}: unknown robot {suite.robot!r}; known: {', '.join(available_robots())}")
+        known = ", ".join(available_robots())
+        raise BadInputError(f"{suite_path}: unknown robot {suite.robot!r}; known: {known}")
     robot = load_robot(suite.robot)
     situation = _situation(suite, split, index, robot)
     run = Path(run_dir) if run_dir else Path("runs") / suite.name
