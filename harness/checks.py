@@ -15,6 +15,7 @@ broken rule. :func:`synthetic_goal_table` builds such tables for tests with know
 from __future__ import annotations
 
 import copy
+import pickle
 from collections.abc import Callable
 from typing import Any
 
@@ -169,11 +170,11 @@ def _run_choices(est: Learner, rows: list[GoalTable], seed: int, where: str):
         before = sub.frame.copy(deep=True)
         n = len(sub.frame)
         try:
-            s = _call(where, "score", _HIDDEN_HINT, est.score, sub)
-        except AssertionError as exc:
-            if not isinstance(exc.__cause__ or exc.__context__, NotImplementedError):
-                raise
-            s = None  # score is optional for methods that do not rank goals
+            s = est.score(sub)
+        except NotImplementedError:
+            s = None  # score is optional for methods that do not rank goals (nearest neighbour)
+        except Exception as exc:  # noqa: BLE001 - a third-party learner may raise anything
+            _fail(where, f"score raised {type(exc).__name__}: {exc}{_HIDDEN_HINT}")
         if s is not None:
             s = np.asarray(s, dtype=float)
             if s.shape != (n,):
@@ -230,7 +231,8 @@ def check_learner(
     a situation where every run failed; ``score`` gives one non-NaN number per row; ``choose``
     returns a valid :class:`~harness.api.Choice` for unseen situations (outcomes hidden unless
     ``needs_outcomes``), including a single-goal one; neither modifies its input frames; two fits
-    give identical scores and choices (refit and fresh instance); every grid end point fits.
+    give identical scores and choices (refit and fresh instance), and so does the fitted learner
+    after a pickle round trip (the core may ship it to worker processes); every grid end point fits.
 
     Returns the variants checked. Raises ``AssertionError`` on the first broken rule.
     """
@@ -295,8 +297,12 @@ def check_learner(
 
         refit_choices, refit_scores = _run_choices(copy.deepcopy(est).fit(train), rows, seed, where)
         fresh_choices, fresh_scores = _run_choices(cls_or_factory(variant=v, **params).fit(train), rows, seed, where)
+        blob = _call(where, "pickling the fitted learner", "", pickle.dumps, est)
+        restored = _call(where, "unpickling the fitted learner", "", pickle.loads, blob)
+        pickled_choices, pickled_scores = _run_choices(restored, rows, seed, where)
         for label, other_c, other_s in (("a refit", refit_choices, refit_scores),
-                                         ("a fresh instance", fresh_choices, fresh_scores)):
+                                         ("a fresh instance", fresh_choices, fresh_scores),
+                                         ("the unpickled learner", pickled_choices, pickled_scores)):
             for a, b in zip(scores, other_s):
                 if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b, equal_nan=True)):
                     _fail(where, f"not deterministic: {label} gave different scores on the same data")
