@@ -20,6 +20,7 @@ from harness.api import Optimizer, OptimizerResult, Problem
 from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
 from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
 from harness_plugins.optimizers.covariant import DescentResult, Step, chomp_step, covariant_descent
+from harness_plugins.optimizers.covariant_numba import fused_descent
 from harness_plugins.optimizers.trajectory import (
     SmoothnessMetric, attach_endpoints, resample, smoothness_metric, straight_line,
 )
@@ -69,6 +70,10 @@ class Chomp(Optimizer):
         (:meth:`CollisionChecker.trajectory_collision_free` default).
     backend : {"numba", "reference"}, default="numba"
         Which implementation of f_obs and its gradient to use (identical results).
+    fused : bool, default=True
+        With the numba backend, run the whole loop compiled
+        (:mod:`~harness_plugins.optimizers.covariant_numba`) instead of the Python loop; same
+        algorithm, same results to rounding.
 
     Notes
     -----
@@ -94,6 +99,7 @@ class Chomp(Optimizer):
         include_target: bool = True,
         collision_check_step: float = 0.02,
         backend: str = "numba",
+        fused: bool = True,
     ):
         self.learning_rate = learning_rate
         self.smoothness_cost_weight = smoothness_cost_weight
@@ -107,6 +113,7 @@ class Chomp(Optimizer):
         self.include_target = include_target
         self.collision_check_step = collision_check_step
         self.backend = backend
+        self.fused = fused
 
     # ------------------------------------------------------------------ pieces subclasses change
     def initial_trajectory(self, problem: Problem, init: np.ndarray | None = None) -> np.ndarray:
@@ -136,9 +143,7 @@ class Chomp(Optimizer):
         """Run the covariant descent from ``xi0`` (no collision check, no timing)."""
         metric = smoothness_metric(self.n_waypoints, self._free_goal)
         field = self.obstacle_field(problem) if field is None else field
-        step, is_feasible = self._step(problem, metric)
-        run = covariant_descent(
-            xi0, field, metric, step,
+        params = dict(
             learning_rate=self.learning_rate,
             learning_rate_decay=self.learning_rate_decay,
             smoothness_cost_weight=self.smoothness_cost_weight,
@@ -146,12 +151,21 @@ class Chomp(Optimizer):
             max_iterations=self.max_iterations,
             convergence_tolerance=self.convergence_tolerance,
             joint_update_limit=self.joint_update_limit,
-            lower=problem.robot.lower, upper=problem.robot.upper,
-            is_feasible=is_feasible,
         )
+        if self.fused and isinstance(field, FastObstacleCost) and self._fused_ok(problem):
+            region = problem.region if self._free_goal else None
+            run = fused_descent(field, xi0, metric, robot=problem.robot, region=region, **params)
+        else:
+            step, is_feasible = self._step(problem, metric)
+            run = covariant_descent(xi0, field, metric, step, lower=problem.robot.lower, upper=problem.robot.upper,
+                                    is_feasible=is_feasible, **params)
         if run.status == "diverged":
             return run
         return self._finish(problem, metric, field, run)
+
+    def _fused_ok(self, problem: Problem) -> bool:
+        """Whether the compiled loop computes what the Python loop would (always, for a fixed goal)."""
+        return True
 
     def solve(self, problem: Problem, init: np.ndarray | None = None) -> OptimizerResult:
         """Optimise from the straight line to ``problem.goal`` (or from ``init``).

@@ -125,24 +125,33 @@ def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
 def _forward_kinematics(q, parent, placement, axis, Rw, ow, zw, t):
     """World rotation Rw (n,3,3), origin ow[t] (n,3) and axis zw[t] (n,3) of every joint at q."""
     n = q.shape[0]
-    M = np.empty((3, 3))
     for k in range(n):
         j = parent[k]
-        # M = R_parent @ placement rotation, o = R_parent @ placement translation + o_parent
+        # M = R_parent @ placement rotation (kept in Rw[k] until the joint rotation is applied),
+        # o = R_parent @ placement translation + o_parent
         for i in range(3):
             if j < 0:
                 for m in range(3):
-                    M[i, m] = placement[k, i, m]
+                    Rw[k, i, m] = placement[k, i, m]
                 ow[t, k, i] = placement[k, i, 3]
             else:
                 for m in range(3):
-                    M[i, m] = (Rw[j, i, 0] * placement[k, 0, m] + Rw[j, i, 1] * placement[k, 1, m]
-                               + Rw[j, i, 2] * placement[k, 2, m])
+                    Rw[k, i, m] = (Rw[j, i, 0] * placement[k, 0, m] + Rw[j, i, 1] * placement[k, 1, m]
+                                   + Rw[j, i, 2] * placement[k, 2, m])
                 ow[t, k, i] = (Rw[j, i, 0] * placement[k, 0, 3] + Rw[j, i, 1] * placement[k, 1, 3]
                                + Rw[j, i, 2] * placement[k, 2, 3] + ow[t, j, i])
         a0, a1, a2 = axis[k, 0], axis[k, 1], axis[k, 2]
         ct = np.cos(q[k])
         st = np.sin(q[k])
+        if a0 == 0.0 and a1 == 0.0:
+            # the usual case (URDF revolute joints about their z axis): R = M Rz(±q), z = ±M e_z
+            st = st * a2
+            for i in range(3):
+                m0, m1 = Rw[k, i, 0], Rw[k, i, 1]
+                Rw[k, i, 0] = m0 * ct + m1 * st
+                Rw[k, i, 1] = m1 * ct - m0 * st
+                zw[t, k, i] = Rw[k, i, 2] * a2
+            continue
         vt = 1.0 - ct
         # Rodrigues: rotation by q about the joint axis, in the joint frame
         r00 = ct + a0 * a0 * vt
@@ -155,62 +164,91 @@ def _forward_kinematics(q, parent, placement, axis, Rw, ow, zw, t):
         r21 = a2 * a1 * vt + a0 * st
         r22 = ct + a2 * a2 * vt
         for i in range(3):
-            Rw[k, i, 0] = M[i, 0] * r00 + M[i, 1] * r10 + M[i, 2] * r20
-            Rw[k, i, 1] = M[i, 0] * r01 + M[i, 1] * r11 + M[i, 2] * r21
-            Rw[k, i, 2] = M[i, 0] * r02 + M[i, 1] * r12 + M[i, 2] * r22
-            zw[t, k, i] = M[i, 0] * a0 + M[i, 1] * a1 + M[i, 2] * a2
+            m0, m1, m2 = Rw[k, i, 0], Rw[k, i, 1], Rw[k, i, 2]
+            Rw[k, i, 0] = m0 * r00 + m1 * r10 + m2 * r20
+            Rw[k, i, 1] = m0 * r01 + m1 * r11 + m2 * r21
+            Rw[k, i, 2] = m0 * r02 + m1 * r12 + m2 * r22
+            zw[t, k, i] = m0 * a0 + m1 * a1 + m2 * a2
+
+
+def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
+    """Scratch arrays of :func:`obstacle_cost_and_gradient` for T waypoints, n joints, S spheres.
+
+    Allocated once per (T, n, S) and reused: fresh ~300 kB buffers on every call cost more than
+    the kinematics (large allocations come back from the OS as new pages).
+    """
+    return (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
+            np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
 
 
 @njit(cache=True)
 def obstacle_cost_and_gradient(
     xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius,
-    group_center, group_radius,
+    group_center, group_radius, sphere_reach,
     box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, grad,
+    X, C, G, W, U, Ow, Zw,
 ):
     """f_obs of trajectory ``xi`` (T, n); writes ∇f_obs into ``grad`` (T, n).
 
     Chain arrays as in :class:`KinematicChain`, scene arrays as in :class:`SceneArrays`.
     ``group_center`` (n,3) / ``group_radius`` (n,) bound all spheres moving with joint k (centre in
-    the joint frame); ``box_bound`` / ``cyl_bound`` are the primitives' bounding-sphere radii about
-    their centres; ``eps`` is the clearance of the potential.
+    the joint frame), ``sphere_reach`` (S,) is each sphere's distance from its group's centre plus
+    its radius; ``box_bound`` / ``cyl_bound`` are the primitives' bounding-sphere radii about
+    their centres; ``eps`` is the clearance of the potential. ``X .. Zw`` is the scratch space of
+    :func:`workspace` (any contents).
     """
     T, n = xi.shape
     S = sphere_radius.shape[0]
     nb = box_half.shape[0]
     nc = cyl_r.shape[0]
-    X = np.empty((T, S, 3))
-    C = np.zeros((T, S))
-    G = np.zeros((T, S, 3))
-    Ow = np.empty((T, n, 3))
-    Zw = np.empty((T, n, 3))
     Rw = np.empty((n, 3, 3))
-    box_near = np.empty((n, nb), dtype=np.bool_)
-    cyl_near = np.empty((n, nc), dtype=np.bool_)
-    touched = np.zeros(S, dtype=np.bool_)
+    box_near = np.empty((n, nb))
+    cyl_near = np.empty((n, nc))
+    # waypoints where sphere s costs something lie in [first[s], last[s]] (empty: first > last)
+    first = np.full(S, T, dtype=np.int64)
+    last = np.full(S, -1, dtype=np.int64)
     # ---- kinematics, distances and potentials
     for t in range(T):
         _forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
-        # which primitives can come within eps of any sphere of joint k's group
+        # distance bound of each primitive from joint k's sphere group: a bounding-sphere test, then
+        # the SDF at the group's centre (the SDF is 1-Lipschitz, so a sphere ρ from the centre is at
+        # least sdf(centre) - ρ from the primitive); inf = the whole group is out of reach
         for k in range(n):
             gc0 = Rw[k, 0, 0] * group_center[k, 0] + Rw[k, 0, 1] * group_center[k, 1] + Rw[k, 0, 2] * group_center[k, 2] + Ow[t, k, 0]
             gc1 = Rw[k, 1, 0] * group_center[k, 0] + Rw[k, 1, 1] * group_center[k, 1] + Rw[k, 1, 2] * group_center[k, 2] + Ow[t, k, 1]
             gc2 = Rw[k, 2, 0] * group_center[k, 0] + Rw[k, 2, 1] * group_center[k, 1] + Rw[k, 2, 2] * group_center[k, 2] + Ow[t, k, 2]
+            reach = group_radius[k] + eps
             for b in range(nb):
                 dx = gc0 - box_p[b, 0]
                 dy = gc1 - box_p[b, 1]
                 dz = gc2 - box_p[b, 2]
-                lim = group_radius[k] + box_bound[b] + eps
-                box_near[k, b] = dx * dx + dy * dy + dz * dz <= lim * lim
+                lim = reach + box_bound[b]
+                box_near[k, b] = np.inf
+                if dx * dx + dy * dy + dz * dz <= lim * lim:
+                    dg = _box_sdf(box_R, box_p, box_half, b, gc0, gc1, gc2)[0]
+                    if dg <= reach:
+                        box_near[k, b] = dg
             for b in range(nc):
                 dx = gc0 - cyl_p[b, 0]
                 dy = gc1 - cyl_p[b, 1]
                 dz = gc2 - cyl_p[b, 2]
-                lim = group_radius[k] + cyl_bound[b] + eps
-                cyl_near[k, b] = dx * dx + dy * dy + dz * dz <= lim * lim
+                lim = reach + cyl_bound[b]
+                cyl_near[k, b] = np.inf
+                if dx * dx + dy * dy + dz * dz <= lim * lim:
+                    dg = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
+                    if dg <= reach:
+                        cyl_near[k, b] = dg
         for s in range(S):
+            C[t, s] = 0.0
+            G[t, s, 0] = 0.0
+            G[t, s, 1] = 0.0
+            G[t, s, 2] = 0.0
             j = sphere_joint[s]
             if j < 0:
                 # fixed to the base: it never moves, so its arc-length weight and cost are zero
+                X[t, s, 0] = sphere_offset[s, 0]
+                X[t, s, 1] = sphere_offset[s, 1]
+                X[t, s, 2] = sphere_offset[s, 2]
                 continue
             p0 = Rw[j, 0, 0] * sphere_offset[s, 0] + Rw[j, 0, 1] * sphere_offset[s, 1] + Rw[j, 0, 2] * sphere_offset[s, 2] + Ow[t, j, 0]
             p1 = Rw[j, 1, 0] * sphere_offset[s, 0] + Rw[j, 1, 1] * sphere_offset[s, 1] + Rw[j, 1, 2] * sphere_offset[s, 2] + Ow[t, j, 1]
@@ -218,29 +256,18 @@ def obstacle_cost_and_gradient(
             X[t, s, 0] = p0
             X[t, s, 1] = p1
             X[t, s, 2] = p2
-            reach = sphere_radius[s] + eps
             best = np.inf
             gb0 = gb1 = gb2 = 0.0
+            # sdf(centre) - ρ_s - r_s > eps: this sphere is out of reach of the primitive
+            horizon = eps + sphere_reach[s]
             for b in range(nb):
-                if not box_near[j, b]:
-                    continue
-                dx = p0 - box_p[b, 0]
-                dy = p1 - box_p[b, 1]
-                dz = p2 - box_p[b, 2]
-                lim = box_bound[b] + reach
-                if dx * dx + dy * dy + dz * dz > lim * lim:
+                if box_near[j, b] > horizon:
                     continue
                 d, g0, g1, g2 = _box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
                     best, gb0, gb1, gb2 = d, g0, g1, g2
             for b in range(nc):
-                if not cyl_near[j, b]:
-                    continue
-                dx = p0 - cyl_p[b, 0]
-                dy = p1 - cyl_p[b, 1]
-                dz = p2 - cyl_p[b, 2]
-                lim = cyl_bound[b] + reach
-                if dx * dx + dy * dy + dz * dz > lim * lim:
+                if cyl_near[j, b] > horizon:
                     continue
                 d, g0, g1, g2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
                 if d < best:
@@ -254,17 +281,17 @@ def obstacle_cost_and_gradient(
                 dc = (d - eps) / eps
             else:
                 continue
-            touched[s] = True
+            first[s] = min(first[s], t)
+            last[s] = t
             G[t, s, 0] = dc * gb0
             G[t, s, 1] = dc * gb1
             G[t, s, 2] = dc * gb2
-    # ---- arc-length weights w and unit tangents u, only for spheres that ever cost something
-    W = np.zeros((T, S))
-    U = np.zeros((T, S, 3))
+    # ---- arc-length weights w and unit tangents u where the forces below read them: two waypoints
+    # either side of where a sphere costs something
     for s in range(S):
-        if not touched[s]:
+        if first[s] > last[s]:
             continue
-        for t in range(T):
+        for t in range(max(first[s] - 2, 0), min(last[s] + 3, T)):
             a = max(t - 1, 0)
             b = min(t + 1, T - 1)
             e0 = X[b, s, 0] - X[a, s, 0]
@@ -273,9 +300,14 @@ def obstacle_cost_and_gradient(
             length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             W[t, s] = 0.5 * length
             if length > TANGENT_EPS:
-                U[t, s, 0] = e0 / length
-                U[t, s, 1] = e1 / length
-                U[t, s, 2] = e2 / length
+                inv = 1.0 / length
+                U[t, s, 0] = e0 * inv
+                U[t, s, 1] = e1 * inv
+                U[t, s, 2] = e2 * inv
+            else:
+                U[t, s, 0] = 0.0
+                U[t, s, 1] = 0.0
+                U[t, s, 2] = 0.0
     # ---- cost, workspace forces and their projection onto the joints
     f = 0.0
     F = np.empty(3)
@@ -289,7 +321,7 @@ def obstacle_cost_and_gradient(
                 Pj[k, i] = 0.0
         active = False
         for s in range(S):
-            if not touched[s]:
+            if t < first[s] - 1 or t > last[s] + 1:
                 continue
             c = C[t, s]
             f += c * W[t, s]
@@ -342,8 +374,9 @@ def obstacle_cost_and_gradient(
     return f
 
 
-def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray]:
-    """Bounding sphere (centre in the joint frame (n,3), radius (n,)) of the spheres of each joint.
+def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bounding sphere (centre in the joint frame (n,3), radius (n,)) of the spheres of each joint,
+    and every sphere's reach from its group's centre (distance + radius, (S,)).
 
     The centre is the mean of the sphere centres; joints without spheres get radius -inf, so
     nothing is ever near them.
@@ -357,7 +390,11 @@ def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray]:
             center[k] = chain.sphere_offset[mine].mean(axis=0)
             radius[k] = np.max(np.linalg.norm(chain.sphere_offset[mine] - center[k], axis=1)
                                + chain.sphere_radius[mine])
-    return center, radius
+    reach = np.zeros(len(chain.sphere_joint))
+    for s, k in enumerate(chain.sphere_joint):
+        if k >= 0:
+            reach[s] = np.linalg.norm(chain.sphere_offset[s] - center[k]) + chain.sphere_radius[s]
+    return center, radius, reach
 
 
 class FastObstacleCost:
@@ -380,7 +417,7 @@ class FastObstacleCost:
         self.collision_clearance = float(collision_clearance)
         arr = scene.arrays(include_target)
         f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-        self._args = (
+        self.args = (
             np.ascontiguousarray(chain.parent, dtype=np.int64), f64(chain.placement), f64(chain.axis),
             np.ascontiguousarray(chain.sphere_joint, dtype=np.int64), f64(chain.sphere_offset),
             f64(chain.sphere_radius), *map(f64, sphere_groups(chain)),
@@ -390,9 +427,16 @@ class FastObstacleCost:
             f64(np.hypot(arr.cyl_radius, arr.cyl_half_height)),
             self.collision_clearance,
         )
+        """The kernel's arguments after ``xi`` (chain, sphere groups, scene, eps), for fused callers."""
+
+        self._n_spheres = len(chain.sphere_radius)
+        self._work: dict[int, tuple[np.ndarray, ...]] = {}
 
     def __call__(self, xi: np.ndarray) -> tuple[float, np.ndarray]:
         xi = np.ascontiguousarray(xi, dtype=np.float64)
+        T, n = xi.shape
+        if T not in self._work:
+            self._work[T] = workspace(T, n, self._n_spheres)
         grad = np.empty_like(xi)
-        f = obstacle_cost_and_gradient(xi, *self._args, grad)
+        f = obstacle_cost_and_gradient(xi, *self.args, grad, *self._work[T])
         return float(f), grad

@@ -24,11 +24,11 @@ import numpy as np
 from harness import hookimpl
 from harness.api import Problem
 from harness_plugins.optimizers.chomp import Chomp
+from harness.world.goalset import GraspRegion
 from harness_plugins.optimizers.covariant import DescentResult, Step
+from harness_plugins.optimizers.covariant_numba import FEASIBLE_TOL, grasp_matches
 from harness_plugins.optimizers.trajectory import SmoothnessMetric
 
-# |h| the loop must reach before it may declare convergence (the final projection does the rest)
-FEASIBLE_TOL = 1e-3
 # |h| the final projection aims at, and the one every result must satisfy
 PROJECTION_TOL = 1e-7
 RESULT_TOL = 1e-4
@@ -128,6 +128,11 @@ class GoalSetChomp(Chomp):
         if problem.region is None:
             raise ValueError("Goal Set CHOMP needs problem.region (the goal set h = 0)")
         return GoalConstraint(problem.robot, problem.region)
+
+    def _fused_ok(self, problem: Problem) -> bool:
+        # the compiled loop has the side-grasp residual built in; any other region runs in Python
+        region = self._constraint(problem).region
+        return isinstance(region, GraspRegion) and grasp_matches(problem.robot, region, problem.goal)
 
     def _step(self, problem: Problem, metric: SmoothnessMetric):
         constraint = self._constraint(problem)

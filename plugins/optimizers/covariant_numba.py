@@ -1,0 +1,310 @@
+"""The covariant descent loop compiled with numba around the obstacle kernel (DESIGN §8).
+
+Same algorithm, same order of operations as :func:`~harness_plugins.optimizers.covariant.
+covariant_descent` with :func:`~harness_plugins.optimizers.covariant.chomp_step` (fixed goal) or
+:func:`~harness_plugins.optimizers.goalset_chomp.projected_step` (goal set), so a whole run is one
+compiled call and costs little more than its kernel evaluations. Two things differ in how, not in
+what, they compute:
+
+- A⁻¹ ∇U comes from the banded Cholesky factor of the tridiagonal A (O(T n) instead of the dense
+  O(T² n) product with A⁻¹);
+- h and C of the grasp region are computed from the kinematic chain's grasp frame with the formulas
+  of :class:`harness.world.goalset.GraspRegion` (h = [p - c; z·e_z; y·e_z]); :func:`grasp_matches`
+  checks them against the region's own methods before a run uses them.
+
+Tests compare this loop with the Python one (trajectories to 1e-8 relative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, obstacle_cost_and_gradient
+
+CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
+# |h| the loop must reach before it may declare convergence (Goal Set CHOMP's final projection
+# does the rest)
+FEASIBLE_TOL = 1e-3
+STATUS_NAMES = {CONVERGED: "converged", MAX_ITERATIONS: "max_iterations", DIVERGED: "diverged"}
+
+
+def tridiagonal_cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal l (N,) and subdiagonal m (N,) (m[0] unused) of the Cholesky factor of tridiagonal A."""
+    N = A.shape[0]
+    l = np.empty(N)
+    m = np.zeros(N)
+    l[0] = np.sqrt(A[0, 0])
+    for i in range(1, N):
+        m[i] = A[i, i - 1] / l[i - 1]
+        l[i] = np.sqrt(A[i, i] - m[i] ** 2)
+    return l, m
+
+
+@njit(cache=True)
+def _cholesky_solve(l, m, b, out):
+    """out = A⁻¹ b for A = L Lᵀ with L bidiagonal (diag l, subdiag m); b, out (N, n)."""
+    N, n = b.shape
+    for j in range(n):
+        out[0, j] = b[0, j] / l[0]
+        for i in range(1, N):
+            out[i, j] = (b[i, j] - m[i] * out[i - 1, j]) / l[i]
+        out[N - 1, j] = out[N - 1, j] / l[N - 1]
+        for i in range(N - 2, -1, -1):
+            out[i, j] = (out[i, j] - m[i + 1] * out[i + 1, j]) / l[i]
+
+
+@njit(cache=True)
+def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_placement, center, h, C):
+    """h(q) (5,) and C = ∂h/∂q (5, n) of the side-grasp region (see the module docstring)."""
+    n = q.shape[0]
+    Rw = np.empty((n, 3, 3))
+    Ow = np.empty((1, n, 3))
+    Zw = np.empty((1, n, 3))
+    _forward_kinematics(q, parent, placement, axis, Rw, Ow, Zw, 0)
+    j = grasp_joint
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    for i in range(3):
+        for k in range(3):
+            R[i, k] = Rw[j, i, 0] * grasp_placement[0, k] + Rw[j, i, 1] * grasp_placement[1, k] + Rw[j, i, 2] * grasp_placement[2, k]
+        p[i] = (Rw[j, i, 0] * grasp_placement[0, 3] + Rw[j, i, 1] * grasp_placement[1, 3]
+                + Rw[j, i, 2] * grasp_placement[2, 3] + Ow[0, j, i])
+    for i in range(3):
+        h[i] = p[i] - center[i]
+    h[3] = R[2, 2]
+    h[4] = R[2, 1]
+    # a x e_z = (a1, -a0, 0) for the approach axis z = R[:, 2] and the finger axis y = R[:, 1]
+    za0, za1 = R[1, 2], -R[0, 2]
+    ya0, ya1 = R[1, 1], -R[0, 1]
+    for k in range(n):
+        for r in range(5):
+            C[r, k] = 0.0
+    k = j
+    while k >= 0:
+        z0, z1, z2 = Zw[0, k, 0], Zw[0, k, 1], Zw[0, k, 2]
+        d0, d1, d2 = p[0] - Ow[0, k, 0], p[1] - Ow[0, k, 1], p[2] - Ow[0, k, 2]
+        C[0, k] = z1 * d2 - z2 * d1
+        C[1, k] = z2 * d0 - z0 * d2
+        C[2, k] = z0 * d1 - z1 * d0
+        C[3, k] = za0 * z0 + za1 * z1
+        C[4, k] = ya0 * z0 + ya1 * z1
+        k = parent[k]
+
+
+@njit(cache=True)
+def _solve_psd(M, b):
+    m = M.shape[0]
+    tr = 0.0
+    for i in range(m):
+        tr += M[i, i]
+    ridge = 1e-10 * max(tr / m, 1e-12)
+    Mr = M.copy()
+    for i in range(m):
+        Mr[i, i] += ridge
+    return np.linalg.solve(Mr, b)
+
+
+@njit(cache=True)
+def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
+    """Goal Set CHOMP step with the goal's joint limits as an active set (goalset_chomp.projected_step)."""
+    N, n = G.shape
+    mh = h.shape[0]
+    a_last = a[N - 1]
+    active = np.zeros(n, dtype=np.bool_)
+    bound = np.zeros(n)
+    for _ in range(n + 1):
+        na = 0
+        for k in range(n):
+            if active[k]:
+                na += 1
+        rows = mh + na
+        Ca = np.zeros((rows, n))
+        ha = np.empty(rows)
+        for r in range(mh):
+            ha[r] = h[r]
+            for k in range(n):
+                Ca[r, k] = C[r, k]
+        r = mh
+        for k in range(n):
+            if active[k]:
+                Ca[r, k] = 1.0
+                ha[r] = goal[k] - bound[k]
+                r += 1
+        M = a_last * (Ca @ Ca.T)
+        mult = _solve_psd(M, Ca @ np.ascontiguousarray(G[N - 1]))
+        corr = _solve_psd(M, ha)
+        vm = Ca.T @ mult
+        vc = Ca.T @ corr
+        for i in range(N):
+            for k in range(n):
+                delta[i, k] = -rate * (G[i, k] - a[i] * vm[k]) - a[i] * vc[k]
+        n_new = 0
+        for k in range(n):
+            if active[k]:
+                continue
+            new = goal[k] + delta[N - 1, k]
+            if new > upper[k] + 1e-12 or new < lower[k] - 1e-12:
+                n_new += 1
+        if n_new == 0 or rows + n_new > n:
+            return
+        for k in range(n):
+            if active[k]:
+                continue
+            new = goal[k] + delta[N - 1, k]
+            if new > upper[k] + 1e-12:
+                bound[k] = upper[k]
+                active[k] = True
+            elif new < lower[k] - 1e-12:
+                bound[k] = lower[k]
+                active[k] = True
+
+
+@njit(cache=True)
+def descend(
+    xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius, sphere_reach,
+    box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
+    lam, w, learning_rate, learning_rate_decay, max_iterations, tolerance, joint_update_limit,
+    lower, upper, chol_l, chol_m, a_col, free_goal,
+    grasp_joint, grasp_placement, center, feasible_tol, history,
+):
+    """Run the covariant descent in place on ``xi`` (T, n); returns (status, iterations, U, f_prior, f_obs).
+
+    ``history`` (max_iterations + 1,) receives U before every update and U of the final iterate.
+    ``joint_update_limit <= 0`` disables the step cap.
+    """
+    T, n = xi.shape
+    hi = T if free_goal else T - 1
+    N = hi - 1
+    dt = 1.0 / (T - 1)
+    g_obs = np.empty((T, n))
+    S = sphere_radius.shape[0]
+    X, Cs, Gs, W, Us, Ow, Zw = (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
+                                np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
+    grad = np.empty((N, n))
+    G = np.empty((N, n))
+    delta = np.empty((N, n))
+    h = np.empty(5)
+    C = np.empty((5, n))
+    prev = np.inf
+    rate = learning_rate
+    it = 0
+    status = MAX_ITERATIONS
+    U = np.nan
+    f_prior = np.nan
+    f_obs = np.nan
+    while True:
+        f_obs = obstacle_cost_and_gradient(
+            xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
+            sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, g_obs,
+            X, Cs, Gs, W, Us, Ow, Zw)
+        s = 0.0
+        for t in range(T - 1):
+            for k in range(n):
+                d = xi[t + 1, k] - xi[t, k]
+                s += d * d
+        f_prior = 0.5 * s / dt
+        U = lam * f_prior + w * f_obs
+        history[it] = U
+        finite = np.isfinite(U)
+        if finite:
+            for t in range(T):
+                for k in range(n):
+                    if not np.isfinite(g_obs[t, k]):
+                        finite = False
+        if not finite:
+            status = DIVERGED
+            break
+        feasible = True
+        if free_goal:
+            grasp_residual_jacobian(xi[T - 1], parent, placement, axis, grasp_joint, grasp_placement, center, h, C)
+            hn = 0.0
+            for r in range(5):
+                hn += h[r] * h[r]
+            feasible = np.sqrt(hn) <= feasible_tol
+        if np.isfinite(prev) and abs(prev - U) <= tolerance * abs(prev) and feasible:
+            status = CONVERGED
+            break
+        if it >= max_iterations:
+            break
+        if U > prev:
+            rate *= learning_rate_decay
+        prev = U
+        for i in range(N):
+            t = i + 1
+            for k in range(n):
+                gp = (xi[t, k] - xi[t - 1, k]) / dt
+                if t < T - 1:
+                    gp -= (xi[t + 1, k] - xi[t, k]) / dt
+                grad[i, k] = lam * gp + w * g_obs[t, k]
+        _cholesky_solve(chol_l, chol_m, grad, G)
+        if free_goal:
+            _projected_step(G, a_col, xi[T - 1], h, C, rate, lower, upper, delta)
+        else:
+            for i in range(N):
+                for k in range(n):
+                    delta[i, k] = -rate * G[i, k]
+        if joint_update_limit > 0.0:
+            peak = 0.0
+            for i in range(N):
+                for k in range(n):
+                    peak = max(peak, abs(delta[i, k]))
+            if peak > joint_update_limit:
+                scale = joint_update_limit / peak
+                for i in range(N):
+                    for k in range(n):
+                        delta[i, k] *= scale
+        for i in range(N):
+            for k in range(n):
+                v = xi[i + 1, k] + delta[i, k]
+                xi[i + 1, k] = min(max(v, lower[k]), upper[k])
+        it += 1
+    return status, it, U, f_prior, f_obs
+
+
+def grasp_matches(robot, region, q: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether :func:`grasp_residual_jacobian` reproduces ``region.residual`` / ``region.jacobian`` at q."""
+    chain = robot.chain
+    h = np.empty(5)
+    C = np.empty((5, robot.n_dof))
+    grasp_residual_jacobian(np.ascontiguousarray(q, dtype=float), chain.parent, chain.placement, chain.axis,
+                            chain.grasp_joint, chain.grasp_placement, np.asarray(region.center, dtype=float), h, C)
+    h_ref = np.asarray(region.residual(robot, q))
+    C_ref = np.asarray(region.jacobian(robot, q))
+    return h_ref.shape == h.shape and np.allclose(h, h_ref, atol=tol) and np.allclose(C, C_ref, atol=tol)
+
+
+def fused_descent(field, xi0: np.ndarray, metric, *, learning_rate: float, learning_rate_decay: float,
+                  smoothness_cost_weight: float, obstacle_cost_weight: float, max_iterations: int,
+                  convergence_tolerance: float, joint_update_limit: float | None, robot, region=None,
+                  feasible_tol: float = FEASIBLE_TOL):
+    """:func:`descend` with the arguments of ``covariant_descent``; returns a ``DescentResult``.
+
+    ``field`` is a :class:`~harness_plugins.optimizers.chomp_kernel.FastObstacleCost`; ``region``
+    the grasp region when ``metric.free_goal`` (checked with :func:`grasp_matches` by the caller).
+    """
+    from harness_plugins.optimizers.covariant import DescentResult
+
+    xi = np.array(xi0, dtype=np.float64, order="C")
+    chol_l, chol_m = tridiagonal_cholesky(np.asarray(metric.A))
+    a_col = np.ascontiguousarray(metric.A_inv[:, -1])
+    chain = robot.chain
+    center = np.zeros(3) if region is None else np.asarray(region.center, dtype=np.float64)
+    history = np.full(int(max_iterations) + 1, np.nan)
+    status, iterations, U, f_prior, f_obs = descend(
+        xi, *field.args,
+        float(smoothness_cost_weight), float(obstacle_cost_weight), float(learning_rate),
+        float(learning_rate_decay), int(max_iterations), float(convergence_tolerance),
+        -1.0 if joint_update_limit is None else float(joint_update_limit),
+        np.ascontiguousarray(robot.lower, dtype=np.float64), np.ascontiguousarray(robot.upper, dtype=np.float64),
+        chol_l, chol_m, a_col, bool(metric.free_goal),
+        int(chain.grasp_joint), np.ascontiguousarray(chain.grasp_placement, dtype=np.float64), center,
+        float(feasible_tol), history,
+    )
+    message = f"non-finite cost or gradient at iteration {iterations}" if status == DIVERGED else ""
+    return DescentResult(
+        trajectory=xi, cost=float(U),
+        cost_prior=float(smoothness_cost_weight * f_prior), cost_obstacle=float(obstacle_cost_weight * f_obs),
+        status=STATUS_NAMES[status], iterations=int(iterations),
+        cost_history=history[: iterations + 1].copy(), message=message,
+    )
