@@ -140,15 +140,10 @@ def _collision_reason(checker: CollisionChecker, q) -> str | None:
     return None
 
 
-def ik_seeds(robot, start, yaw_index: int, ik_restarts: int, seed: int) -> np.ndarray:
-    """Deterministic IK starting points: the start, the robot's nominal configuration, then
-    uniform samples within the joint limits from SeedSequence((seed, yaw_index))."""
-    seeds = [np.asarray(start, dtype=float), robot.nominal]
-    n_random = max(0, ik_restarts - 2)
-    if n_random:
-        rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(yaw_index)]))
-        seeds.extend(rng.uniform(robot.lower, robot.upper, size=(n_random, robot.n_dof)))
-    return np.array(seeds[:ik_restarts])
+def random_seeds(robot, yaw_index: int, n: int, seed: int) -> np.ndarray:
+    """``n`` uniform configurations within the joint limits from SeedSequence((seed, yaw_index))."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(yaw_index)]))
+    return rng.uniform(robot.lower, robot.upper, size=(max(0, n), robot.n_dof))
 
 
 @functools.lru_cache(maxsize=16)
@@ -186,13 +181,10 @@ class _GraspGeometry:
         return bool(np.linalg.norm(origin - self.anchor) <= self.reach + 1e-9)
 
 
-def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds) -> tuple[np.ndarray | None, str]:
-    """A collision-free IK solution at ``yaw`` from the first seed that gives one, or the reason
-    there is none (a collision met, else ``unreachable``).
-
-    Both hand orientations (``flip``) satisfy h. An orientation whose hand and fingers already hit
-    the scene at the grasp pose, or whose wrist is beyond the arm's reach, is ruled out before IK.
-    """
+def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker, yaw: float) -> tuple[list[bool], str | None]:
+    """The hand orientations (``flip``) worth solving IK for at ``yaw``, and the reason for the
+    others. Both orientations satisfy h; one whose hand and fingers already hit the scene at the
+    grasp pose, or whose wrist is beyond the arm's reach, is ruled out before any IK."""
     geo = _grasp_geometry(robot, region.frame)
     reason = None
     flips = []
@@ -205,11 +197,18 @@ def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float
             reason = reason or _reason_of(hit)
             continue
         flips.append(flip)
-    for q0 in seeds if flips else ():
+    return flips, reason
+
+
+def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds,
+               flips=(False, True)) -> tuple[np.ndarray | None, str | None]:
+    """A collision-free IK solution at ``yaw`` from the first seed that gives one, or None and
+    the first collision met (None if IK never converged)."""
+    reason = None
+    for q0 in seeds:
         # try first the hand orientation the seed is nearer to
         R0, _ = robot.frame_pose(q0, region.frame)
-        order = sorted(flips, key=lambda f: f != bool(R0[2, 0] < 0.0))
-        for flip in order:
+        for flip in sorted(flips, key=lambda f: f != bool(R0[2, 0] < 0.0)):
             R, p = region.pose(yaw, flip=flip)
             res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL,
                            max_iterations=IK_MAX_ITERATIONS, stall_window=IK_STALL_WINDOW)
@@ -217,14 +216,33 @@ def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float
                 continue
             why = _collision_reason(checker, res.q)
             if why is None:
-                return res.q, "ok"
+                return res.q, None
             reason = reason or why
-    return None, reason or "unreachable"
+    return None, reason
+
+
+def _nearest_solved(solved: dict[int, np.ndarray], k: int, n_yaw: int) -> list[np.ndarray]:
+    """Solutions of the nearest solved yaw samples on either side of ``k`` (yaw wraps around)."""
+    out = []
+    for step in (-1, 1):
+        for d in range(1, n_yaw):
+            j = (k + step * d) % n_yaw
+            if j in solved:
+                if not any(q is solved[j] for q in out):
+                    out.append(solved[j])
+                break
+    return out
 
 
 def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0.0,
                    ik_restarts: int = 6, seed: int = 0) -> GoalSet:
     """Discretise the side-grasp region of ``scene.target`` into ``n_yaw`` yaws and solve IK.
+
+    IK seeds per yaw, in order, stopping at the first collision-free solution: the start and the
+    robot's nominal configuration (first pass over all yaws); then the solutions of the nearest
+    solved yaws on either side, and ``ik_restarts - 2`` uniform random configurations seeded by
+    ``SeedSequence((seed, yaw_index))`` (second pass). Neighbour seeds keep goals of adjacent
+    yaws in the same IK branch as far as they can be.
 
     Parameters
     ----------
@@ -237,23 +255,40 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
     grasp_height : float
         Grasp point above the bottle's centre, m.
     ik_restarts : int
-        IK attempts per yaw (start, nominal, then random; see :func:`ik_seeds`).
+        Seeds per yaw besides the neighbours': start, nominal, then random ones.
     seed : int
         Seed of the random restarts.
     """
+    if ik_restarts < 1:
+        raise ValueError(f"ik_restarts must be at least 1, got {ik_restarts}")
     region = grasp_region_for(scene, grasp_height, robot)
     checker = CollisionChecker(robot, scene)
-    goals: list[Goal] = []
+    yaws = yaw_samples(n_yaw)
+    first = [np.asarray(start, dtype=float), robot.nominal][:ik_restarts]
+    solved: dict[int, np.ndarray] = {}
+    pending: dict[int, tuple[list[bool], str | None]] = {}
     dropped: dict[int, str] = {}
-    free = np.zeros(n_yaw, dtype=bool)
-    for k, yaw in enumerate(yaw_samples(n_yaw)):
-        q, why = solve_goal(robot, region, checker, float(yaw), ik_seeds(robot, start, k, ik_restarts, seed))
-        if q is None:
-            dropped[k] = why
+    for k, yaw in enumerate(yaws):
+        flips, reason = admissible_flips(robot, region, checker, float(yaw))
+        if not flips:
+            dropped[k] = reason or "unreachable"
+            continue
+        q, why = solve_goal(robot, region, checker, float(yaw), first, flips)
+        if q is not None:
+            solved[k] = q
         else:
-            free[k] = True
-            goals.append(Goal(k, float(yaw), q))
-    return GoalSet(region=region, n_yaw=n_yaw, goals=goals, free=free, dropped=dropped)
+            pending[k] = (flips, reason or why)
+    for k, (flips, reason) in pending.items():
+        seeds = _nearest_solved(solved, k, n_yaw) + list(random_seeds(robot, k, ik_restarts - 2, seed))
+        q, why = solve_goal(robot, region, checker, float(yaws[k]), seeds, flips)
+        if q is not None:
+            solved[k] = q
+        else:
+            dropped[k] = reason or why or "unreachable"
+    goals = [Goal(k, float(yaws[k]), solved[k]) for k in sorted(solved)]
+    free = np.zeros(n_yaw, dtype=bool)
+    free[list(solved)] = True
+    return GoalSet(region=region, n_yaw=n_yaw, goals=goals, free=free, dropped=dict(sorted(dropped.items())))
 
 
 def require_goals(goal_set: GoalSet, situation) -> GoalSet:
