@@ -233,6 +233,12 @@ def set_configuration(p, client: int, body: int, robot, q) -> None:
         p.resetJointState(body, j, v, physicsClientId=client)
 
 
+def get_configuration(p, client: int, body: int, robot) -> np.ndarray:
+    """The world model's joints of a loaded robot body, (n,)."""
+    active, _ = _joint_map(p, client, body, robot)
+    return np.array([p.getJointState(body, j, physicsClientId=client)[0] for j in active])
+
+
 def build_world(p, client: int, situation, robot, configurations: Sequence[tuple[np.ndarray, Rgba | None]],
                 ghosts: np.ndarray | None = None, camera: Camera = DEFAULT_CAMERA) -> BodyIds:
     """Create the scene, the floor, the robots and the ghosts in ``client``; return their ids."""

@@ -32,6 +32,7 @@ from harness.report.render import (
     NATURAL_RGBA,
     Camera,
     build_world,
+    get_configuration,
     ghost_waypoints,
     set_configuration,
     to_png,
@@ -172,10 +173,11 @@ def _has_display() -> bool:
 
 
 def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA,
-             step_s: float = 0.04) -> None:
+             step_s: float = 0.04, replays: int | None = None) -> np.ndarray | None:
     """pybullet's GUI with the picture's scene; the robot at its start replays the ghosted trajectory.
 
-    Runs until the window is closed (or Ctrl-C).
+    The replay repeats ``replays`` times, or until the window is closed (or Ctrl-C) when None.
+    Returns the configuration the replayed robot was left in (None if the window was closed).
     """
     import pybullet as p
 
@@ -185,6 +187,7 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
     client = p.connect(p.GUI)
     if client < 0:
         raise BadInputError("pybullet could not open its GUI window on this display")
+    shown = None
     try:
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
         ids = build_world(p, client, situation, robot, picture.configurations, camera=camera)
@@ -202,7 +205,9 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
                                physicsClientId=client)
             y -= 0.06
         trajectory = picture.ghosts
-        while p.isConnected(physicsClientId=client):
+        done = 0
+        while p.isConnected(physicsClientId=client) and (replays is None or done < replays):
+            done += 1
             if trajectory is None:
                 time.sleep(0.1)
                 continue
@@ -211,11 +216,14 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
                     break
                 set_configuration(p, client, ids.robots[0], robot, q)
                 time.sleep(step_s)
+        if p.isConnected(physicsClientId=client):
+            shown = get_configuration(p, client, ids.robots[0], robot)
     except (KeyboardInterrupt, p.error):  # closing the window ends the replay
         pass
     finally:
         if p.isConnected(physicsClientId=client):
             p.disconnect(physicsClientId=client)
+    return shown
 
 
 def _render_main(suite_path, split, index, method, experiment, goals_flag, run_dir, cache_dir, gui, out,

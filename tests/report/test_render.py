@@ -390,3 +390,21 @@ def test_cli_renders_start_and_method_choice(suite_path, experience, tmp_path):
                "--width", MIN_WIDTH, "--height", MIN_HEIGHT, "--out", tmp_path / "goals.png")
     assert res.exit_code == 0, res.output
     assert "goals uncoloured" in res.output
+
+
+def test_gui_replays_the_trajectory(worlds, robot, monkeypatch):
+    """The --gui code path, driven through a DIRECT client (no display here): the replayed robot
+    ends at the trajectory's last waypoint."""
+    import pybullet
+
+    from harness.report import render_cli
+
+    w = worlds[0]
+    goals, _ = situation_goals(w.situation, None, w.goal_set)
+    traj = np.linspace(np.asarray(w.situation.start), w.goal_set.goals[1].q, 8)
+    choice = pd.Series({"chosen_yaw_index": w.goal_set.goals[1].yaw_index, "chosen_cost": np.nan})
+    pic = choice_picture(w.situation, goals, choice, "m", traj, "t")
+    monkeypatch.setattr(render_cli, "_has_display", lambda: True)
+    monkeypatch.setattr(pybullet, "GUI", pybullet.DIRECT)
+    shown = render_cli.show_gui(w.situation, robot, pic, step_s=0.0, replays=1)
+    np.testing.assert_allclose(shown, traj[-1], atol=1e-9)
