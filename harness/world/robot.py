@@ -79,6 +79,8 @@ class Robot:
                 q_ref[full.joints[jid].idx_q] = float(value)
                 lock_ids.append(jid)
             self.model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+            for extra in spec.get("extra_frames") or []:
+                self._add_frame(extra, source)
             self.data = self.model.createData()
             self.n_dof: int = self.model.nq
             if self.model.nv != self.n_dof:
@@ -120,6 +122,18 @@ class Robot:
         self._soff = self.chain.sphere_offset
 
     # ------------------------------------------------------------------ construction helpers
+    def _add_frame(self, extra: dict, source: str) -> None:
+        """A fixed frame the URDF lacks (e.g. the grasp point of an arm shipped without a hand):
+        ``{name, parent: <link>, xyz: [..], rpy: [..]}``."""
+        from scipy.spatial.transform import Rotation
+
+        m = self.model
+        parent = self._frame_id(extra["parent"], source)
+        pf = m.frames[parent]
+        local = pin.SE3(Rotation.from_euler("xyz", extra.get("rpy", [0, 0, 0])).as_matrix(),
+                        np.asarray(extra.get("xyz", [0, 0, 0]), dtype=float))
+        m.addFrame(pin.Frame(extra["name"], pf.parentJoint, parent, pf.placement * local, pin.FrameType.OP_FRAME))
+
     def _frame_id(self, name: str, source: str) -> int:
         fid = self.model.getFrameId(name)
         if fid >= self.model.nframes:

@@ -14,11 +14,16 @@ def robot():
     return load_robot("panda")
 
 
+@pytest.fixture(scope="module", params=["panda", "iiwa"])
+def any_robot(request):
+    return load_robot(request.param)
+
+
 @pytest.fixture(scope="module")
-def bullet(robot):
+def bullet(any_robot):
     cid = p.connect(p.DIRECT)
-    body = p.loadURDF(robot.urdf_path, useFixedBase=True, physicsClientId=cid)
-    yield cid, body
+    body = p.loadURDF(any_robot.urdf_path, useFixedBase=True, physicsClientId=cid)
+    yield any_robot, cid, body
     p.disconnect(cid)
 
 
@@ -29,7 +34,7 @@ def test_panda_model(robot):
     assert np.all((robot.nominal >= robot.lower) & (robot.nominal <= robot.upper))
     assert len(robot.sphere_radius) >= 40
     assert robot.sphere_link[robot.elbow_sphere] == "panda_link4"
-    assert "panda" in available_robots()
+    assert {"panda", "iiwa"} <= set(available_robots())
     assert load_robot("panda") is robot  # cached per process
 
 
@@ -38,8 +43,8 @@ def test_unknown_robot_lists_known():
         load_robot("no_such_arm")
 
 
-def test_fk_matches_pybullet_every_link(robot, bullet):
-    cid, body = bullet
+def test_fk_matches_pybullet_every_link(bullet):
+    robot, cid, body = bullet
     index = {p.getJointInfo(body, j, physicsClientId=cid)[12].decode(): j
              for j in range(p.getNumJoints(body, physicsClientId=cid))}
     names = {p.getJointInfo(body, j, physicsClientId=cid)[1].decode(): j for j in index.values()}
@@ -48,8 +53,8 @@ def test_fk_matches_pybullet_every_link(robot, bullet):
         q = rng.uniform(robot.lower, robot.upper)
         for name, j in zip(robot.joint_names, q):
             p.resetJointState(body, names[name], j, physicsClientId=cid)
-        for finger in ("panda_finger_joint1", "panda_finger_joint2"):
-            p.resetJointState(body, names[finger], 0.04, physicsClientId=cid)
+        for jname, value in (robot.spec.get("locked_joints") or {}).items():
+            p.resetJointState(body, names[jname], value, physicsClientId=cid)
         for link, j in index.items():
             st = p.getLinkState(body, j, computeForwardKinematics=True, physicsClientId=cid)
             R, pos = robot.frame_pose(q, link)
@@ -57,7 +62,8 @@ def test_fk_matches_pybullet_every_link(robot, bullet):
             assert np.allclose(R, Rotation.from_quat(st[5]).as_matrix(), atol=1e-6), link
 
 
-def test_sphere_jacobians_finite_differences(robot):
+def test_sphere_jacobians_finite_differences(any_robot):
+    robot = any_robot
     q = np.random.default_rng(1).uniform(robot.lower, robot.upper)
     J = robot.sphere_jacobians(q)
     h = 1e-6
@@ -90,7 +96,8 @@ def _chain_fk(chain, q):
     return T
 
 
-def test_chain_arrays_reproduce_pinocchio(robot):
+def test_chain_arrays_reproduce_pinocchio(any_robot):
+    robot = any_robot
     ch = robot.chain
     q = np.random.default_rng(3).uniform(robot.lower, robot.upper)
     T = _chain_fk(ch, q)
@@ -101,6 +108,15 @@ def test_chain_arrays_reproduce_pinocchio(robot):
     R, pos = robot.frame_pose(q)
     assert np.allclose(Tg[:3, :3], R, atol=1e-12) and np.allclose(Tg[:3, 3], pos, atol=1e-12)
     assert np.allclose(ch.sphere_radius, robot.sphere_radius)
+
+
+def test_iiwa_is_data_only():
+    robot = load_robot("iiwa")
+    assert robot.n_dof == 7 and robot.grasp_frame == "iiwa_grasptarget"
+    R7, p7 = robot.frame_pose(robot.nominal, "lbr_iiwa_link_7")
+    R, pos = robot.frame_pose(robot.nominal)
+    assert np.allclose(R, R7) and np.allclose(pos, p7 + 0.11 * R7[:, 2])
+    assert len(robot.sphere_radius) >= 40
 
 
 def test_link_poses_cover_collision_links(robot):

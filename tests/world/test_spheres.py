@@ -18,13 +18,17 @@ def coverage(robot, link, n=4000, seed=7):
     return float(np.mean(gap <= TOL))
 
 
-@pytest.mark.parametrize("link", load_robot("panda").collision_links)
-def test_panda_sphere_coverage(link):
-    robot = load_robot("panda")
+CASES = [(name, link) for name in ("panda", "iiwa") for link in load_robot(name).collision_links]
+
+
+@pytest.mark.parametrize("name, link", CASES)
+def test_sphere_coverage(name, link):
+    robot = load_robot(name)
     cov = coverage(robot, link)
-    print(f"{link}: {100 * cov:.2f} % of surface samples within {TOL * 100:.0f} cm of the spheres")
+    print(f"{name} {link}: {100 * cov:.2f} % of surface samples within {TOL * 100:.0f} cm of the spheres")
     assert cov >= 0.99
 
 
-def test_sphere_count_modest():
-    assert 40 <= len(load_robot("panda").sphere_radius) <= 64
+@pytest.mark.parametrize("name", ["panda", "iiwa"])
+def test_sphere_count_modest(name):
+    assert 40 <= len(load_robot(name).sphere_radius) <= 64
