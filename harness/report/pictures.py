@@ -147,7 +147,13 @@ def choice_picture(situation, goals, choice, label: str, trajectory: np.ndarray 
     chosen_yaw = int(choice["chosen_yaw_index"])
     chosen_cost = float(choice.get("chosen_cost", np.nan))
     loss = float(choice.get("loss_over_min_pct", np.nan))
-    outcome = f"final cost {chosen_cost:.4g}" + (f", {loss:+.1f}% over the best" if np.isfinite(loss) else "")
+    over = f"{loss:+.1f}% over the best" if np.isfinite(loss) else ""
+    if _flag(choice.get("failed", False)):
+        outcome = f"its run failed ({choice.get('status', '')}), scored as the worst goal: {over}"
+    else:
+        outcome = ", ".join(x for x in (f"final cost {chosen_cost:.4g}", over) if x)
+    if _flag(choice.get("excluded", False)):
+        pic.notes.append(f"{situation.situation_id} is excluded from the metric (no goal's run succeeded)")
     if best is not None:
         pic.configurations.append((best["q"], BEST_RGBA))
         pic.legend.append((f"best goal: yaw #{int(best['yaw_index'])}, final cost {float(best['cost']):.4g}",
@@ -163,6 +169,8 @@ def choice_picture(situation, goals, choice, label: str, trajectory: np.ndarray 
             pic.legend.append((f"{label}'s goal: yaw #{chosen_yaw}, {outcome}", CHOSEN_RGBA))
         else:
             pic.notes.append(f"{label} chose yaw #{chosen_yaw}, which is not among the situation's goals")
+    elif _flag(choice.get("excluded", False)):
+        pass  # nothing was chosen: the situation could not be scored
     elif trajectory is not None:
         pic.configurations.append((np.asarray(trajectory)[-1], CHOSEN_RGBA))
         pic.legend.append((f"{label}'s run from a trajectory: final configuration, {outcome}", CHOSEN_RGBA))
@@ -174,6 +182,11 @@ def choice_picture(situation, goals, choice, label: str, trajectory: np.ndarray 
     if str(choice.get("note", "") or "").strip() and str(choice.get("note")) != "nan":
         pic.notes.append(str(choice["note"]))
     return pic
+
+
+def _flag(value) -> bool:
+    """A boolean column value, also as read back from CSV ("True"/"False")."""
+    return str(value).strip().lower() in ("true", "1")
 
 
 def render_picture(picture: Picture, situation, robot, width: int = 960, height: int = 720,

@@ -310,6 +310,20 @@ def test_choice_picture_shows_the_chosen_goal_beside_the_best(worlds, experience
     assert [c for _, c in pic2.configurations] == [None, BEST_RGBA]  # chosen = best: drawn once
 
 
+def test_choice_picture_says_when_the_run_failed_or_the_situation_was_excluded(worlds, experience):
+    w = worlds[0]
+    goals, _ = situation_goals(w.situation, experience["runs"], w.goal_set)
+    ioc = experience["experiment"].methods[0].choices.iloc[0].copy()
+    ioc["failed"], ioc["status"] = True, "diverged"
+    pic = choice_picture(w.situation, goals, ioc, "ioc", None, "t")
+    assert any("run failed (diverged)" in label for label, _ in pic.legend)
+    excluded = ioc.copy()
+    excluded["excluded"], excluded["chosen_yaw_index"] = "True", -1  # as read back from choices.csv
+    pic = choice_picture(w.situation, goals, excluded, "ioc", None, "t")
+    assert any("excluded" in n for n in pic.notes)
+    assert [c for _, c in pic.configurations] == [None, BEST_RGBA]
+
+
 def test_select_choice_errors_name_what_exists(experience):
     choices = pd.read_csv(experience["run_dir"] / "choices.csv")
     row = select_choice(choices, "ioc", "test/0", None, "choices.csv")
