@@ -8,7 +8,9 @@ once per configuration to show (start, chosen goal, best goal, or every goal), t
 ``changeVisualShape``. TinyRenderer has no alpha blending, so the ghosted waypoints of a
 trajectory are composited here: the scene is rendered with and without the ghost robots and the
 ghost pixels are blended over the ghost-free image (a ghost hidden behind a solid body stays
-hidden; a solid body behind a ghost shows through it).
+hidden; a solid body behind a ghost shows through it). Robots drawn over one another are set
+0.1 mm apart along the viewing direction (:data:`LAYER_SHIFT`) so that coincident links do not
+z-fight: the later configuration covers the earlier one.
 
 Three entry points:
 
@@ -202,8 +204,8 @@ def _tint(p, client: int, body: int, rgba: Rgba, strength: float = TINT_STRENGTH
     tint = np.asarray(rgba, dtype=float)
     for shape in p.getVisualShapeData(body, physicsClientId=client):
         if shape[1] == -1:
-            # Every robot's base sits at the origin: coincident meshes of different colours would
-            # z-fight into speckles, so the base keeps its own colour on every robot.
+            # the fixed base is the same in every configuration: it keeps its own colour, so that
+            # the tints mark only what moves
             continue
         base = np.asarray(shape[7], dtype=float)
         colour = (1.0 - strength) * base + strength * tint
