@@ -26,8 +26,8 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from harness.world.meshes import LinkHull, link_hulls, pybullet_data_path  # noqa: E402
-from harness.world.robot import ROBOTS_DIR, Robot  # noqa: E402
+from harness.world.meshes import LinkHull, link_hulls, pybullet_data_path
+from harness.world.robot import ROBOTS_DIR, Robot
 
 TOL = 0.01          # coverage tolerance, m (the criterion)
 TARGET = 0.999      # stop adding spheres once this fraction of samples is covered

@@ -152,7 +152,7 @@ class CollisionChecker:
             si.append(np.repeat(ia, len(ib)))
             sj.append(np.tile(ib, len(ia)))
             owner.append(np.full(len(ia) * len(ib), n))
-        cat = lambda x: np.concatenate(x) if x else np.zeros(0, dtype=int)  # noqa: E731
+        cat = lambda x: np.concatenate(x) if x else np.zeros(0, dtype=int)
         self._si, self._sj, self._owner = cat(si), cat(sj), cat(owner)
         self._pair_start = np.searchsorted(self._owner, np.arange(len(self._pairs)))
         self._bound_ij = g.sphere_bound[self._si] + g.sphere_bound[self._sj]
@@ -288,7 +288,7 @@ def densify(trajectory, max_step: float) -> np.ndarray:
     if max_step <= 0:
         raise ValueError("max_step must be positive")
     rows = [traj[:1]]
-    for a, b in zip(traj[:-1], traj[1:]):
+    for a, b in itertools.pairwise(traj):
         m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
         t = np.arange(1, m)[:, None] / m
         rows.append(a + t * (b - a))

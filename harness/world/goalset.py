@@ -126,7 +126,7 @@ class GoalSet:
 
 def _reason_of(hit: list[str]) -> str:
     # the table and the clutter before the target: those are the reasons a user can act on
-    return f"collision:{sorted(hit, key=lambda n: (n == 'target', n))[0]}"
+    return f"collision:{min(hit, key=lambda n: (n == 'target', n))}"
 
 
 def _collision_reason(checker: CollisionChecker, q) -> str | None:
@@ -147,7 +147,7 @@ def random_seeds(robot, yaw_index: int, n: int, seed: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=16)
-def _grasp_geometry(robot, frame: str) -> "_GraspGeometry":
+def _grasp_geometry(robot, frame: str) -> _GraspGeometry:
     return _GraspGeometry(robot, frame)
 
 

@@ -83,8 +83,7 @@ def _origin(elem) -> np.ndarray:
 
 
 def _resolve_mesh(filename: str, urdf: Path) -> Path:
-    if filename.startswith("package://"):
-        filename = filename[len("package://"):]
+    filename = filename.removeprefix("package://")
     return (urdf.parent / filename).resolve()
 
 

@@ -245,7 +245,7 @@ def robot_spec(name: str) -> dict:
     return yaml.safe_load(path.read_text())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_robot(name: str = "panda") -> Robot:
     """The robot ``name`` from its data file (one instance per process)."""
     return Robot(robot_spec(name), source=str(ROBOTS_DIR / f"{name}.yaml"))

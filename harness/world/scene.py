@@ -170,7 +170,7 @@ def primitives_to_arrays(prims) -> SceneArrays:
     """Pack boxes and cylinders (in order) into :class:`SceneArrays`."""
     boxes = [p for p in prims if isinstance(p, Box)]
     cyls = [p for p in prims if isinstance(p, Cylinder)]
-    rot = lambda ps: np.array([p.rotation for p in ps]).reshape(-1, 3, 3)  # noqa: E731
+    rot = lambda ps: np.array([p.rotation for p in ps]).reshape(-1, 3, 3)
     return SceneArrays(
         box_rotation=rot(boxes),
         box_position=np.array([p.position for p in boxes], dtype=float).reshape(-1, 3),

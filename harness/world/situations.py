@@ -94,7 +94,7 @@ class Situation:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Situation":
+    def from_dict(cls, d: dict) -> Situation:
         return cls(
             split=str(d.get("split", "")),
             index=int(d.get("index", 0)),

@@ -32,7 +32,7 @@ def test_region_pose_satisfies_residual(robot):
     region = GraspRegion(center=np.array([0.5, 0.0, 0.3]), frame=robot.grasp_frame)
     for yaw in yaw_samples(8):
         for flip in (False, True):
-            R, p = region.pose(yaw, flip)
+            R, _ = region.pose(yaw, flip)
             assert np.allclose(R.T @ R, np.eye(3)) and np.linalg.det(R) == pytest.approx(1.0)
             assert R[2, 2] == pytest.approx(0.0, abs=1e-12) and R[2, 1] == pytest.approx(0.0, abs=1e-12)
             assert np.allclose(R[:, 2], [np.cos(yaw), np.sin(yaw), 0.0])

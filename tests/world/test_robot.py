@@ -76,7 +76,6 @@ def test_sphere_jacobians_finite_differences(any_robot):
 def test_frame_jacobian_finite_differences(robot):
     q = np.random.default_rng(2).uniform(robot.lower, robot.upper)
     J = robot.frame_jacobian(q)
-    R0, _ = robot.frame_pose(q)
     h = 1e-6
     for i, e in enumerate(np.eye(robot.n_dof)):
         Rp, pp = robot.frame_pose(q + h * e)

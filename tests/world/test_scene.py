@@ -65,7 +65,7 @@ def test_sdf_gradient_finite_differences():
     scene = make_scene()
     rng = np.random.default_rng(2)
     pts = rng.uniform([0.2, -0.5, 0.0], [1.3, 0.5, 0.7], size=(300, 3))
-    d, g = scene.signed_distance_and_gradient(pts)
+    _, g = scene.signed_distance_and_gradient(pts)
     h = 1e-6
     gn = np.stack([(scene.signed_distance(pts + h * e) - scene.signed_distance(pts - h * e)) / (2 * h)
                    for e in np.eye(3)], axis=1)

@@ -79,10 +79,10 @@ def test_goal_set_of_an_uncluttered_situation(robot):
 
 
 @pytest.mark.parametrize("override, words", [
-    (dict(target={"x": (0.9, 1.4)}), "off the table"),
-    (dict(target={"y": (0.5, 0.7)}), "off the table"),
-    (dict(clutter={"count": (12, 12), "distance": (0.1, 0.12), "min_clearance": 0.05}), "could not place"),
-    (dict(start={"nominal": [0.0] * 5}), "start.nominal"),
+    ({"target": {"x": (0.9, 1.4)}}, "off the table"),
+    ({"target": {"y": (0.5, 0.7)}}, "off the table"),
+    ({"clutter": {"count": (12, 12), "distance": (0.1, 0.12), "min_clearance": 0.05}}, "could not place"),
+    ({"start": {"nominal": [0.0] * 5}}, "start.nominal"),
 ])
 def test_bad_split_names_the_split(robot, override, words):
     spec = SplitSpec(count=3, seed=1, **override)
