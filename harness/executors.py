@@ -244,10 +244,13 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
 class _Task:
     id: int
     item: Any
+    payload: bytes = b""
     attempts: int = 0
 
 
 class _Worker:
+    """One worker process and the items sent to it, oldest (running) first."""
+
     def __init__(self, ctx, index: int):
         parent, child = ctx.Pipe(duplex=True)
         # PDEATHSIG fires when the *thread* that forked exits: only safe from the main thread
@@ -258,9 +261,20 @@ class _Worker:
         child.close()
         self.conn = parent
         self.ready = False
-        self.task: _Task | None = None
+        self.tasks: deque[_Task] = deque()
         self.deadline = math.inf
-        self.started = False  # the current task is past its warm-up
+        self.started = False  # the oldest task is past its warm-up and running
+
+    def send(self, task: _Task, timeout: float) -> None:
+        self.conn.send_bytes(task.payload)
+        task.attempts += 1
+        self.tasks.append(task)
+        if len(self.tasks) == 1:
+            self._arm(time.monotonic(), timeout)
+
+    def _arm(self, now: float, timeout: float) -> None:
+        # until the worker says "started", only the (generous) warm-up limit applies
+        self.deadline, self.started = now + max(timeout, WARM_UP_TIMEOUT_S), False
 
     def kill(self) -> None:
         try:
@@ -282,13 +296,17 @@ class _Worker:
 
 
 class ProcessExecutor(Executor):
-    """A pool of worker processes (``spawn``), one item at a time each, on this machine.
+    """A pool of worker processes (``spawn``) on this machine, one item at a time each.
 
-    Workers start on first use and live until :meth:`close`; anything a run caches per process
-    (robot model, compiled kernels) is therefore built once per worker, not once per run.
+    Each worker is sent its next item while it still runs the current one (when the item is
+    small), so it never waits for the driver to commit a result. Workers start on first use and
+    live until :meth:`close`; anything a run caches per process (robot model, compiled kernels)
+    is therefore built once per worker, not once per run.
     """
 
     kind = "process"
+    depth = 2  # items sent ahead to one worker
+    _PIPELINE_MAX_BYTES = 32 * 1024  # larger items go one at a time (the pipe would block)
 
     def __init__(self, workers: int | None = None):
         import multiprocessing
@@ -301,15 +319,26 @@ class ProcessExecutor(Executor):
         self._started = 0
         self._start_failures = 0
 
+    @property
+    def default_window(self) -> int:
+        return (self.depth + 1) * self.workers
+
     def _spawn(self) -> _Worker:
         self._started += 1
         w = _Worker(self._ctx, self._started)
         self._pool.append(w)
         return w
 
-    def _discard(self, w: _Worker) -> None:
+    def _discard(self, w: _Worker, queue: deque | None = None) -> None:
+        """Kill a worker. Items sent behind its running one go back to the front of ``queue``
+        (never started: no attempt charged); the running one is the caller's to handle."""
         w.kill()
         self._pool.remove(w)
+        if queue is not None:
+            for task in reversed(list(w.tasks)[1:]):
+                task.attempts -= 1
+                queue.appendleft(task)
+        w.tasks.clear()
 
     def run(self, fn, items, window=None, timeout_s=None, retries=0):
         from multiprocessing.connection import wait
@@ -320,102 +349,119 @@ class ProcessExecutor(Executor):
         exhausted = False
         queue: deque[_Task] = deque()  # retries first, then items taken from ``source``
         next_id = 0
-        try:
-            while True:
-                busy = [w for w in self._pool if w.task is not None]
-                # 1. take items while the window has room (``source`` is consumed lazily)
-                while not exhausted and len(busy) + len(queue) < window:
-                    try:
-                        queue.append(_Task(next_id, next(source)))
-                        next_id += 1
-                    except StopIteration:
-                        exhausted = True
-                # 2. hand them to ready, idle workers
+
+        def feed() -> None:
+            """Take items while the window has room, and hand them to ready workers, idle ones first."""
+            nonlocal exhausted, next_id
+            in_flight = sum(len(w.tasks) for w in self._pool)
+            while not exhausted and in_flight + len(queue) < window:
+                try:
+                    item = next(source)  # ``source`` is consumed lazily
+                except StopIteration:
+                    exhausted = True
+                    break
+                payload = pickle.dumps((next_id, fn, item), protocol=pickle.HIGHEST_PROTOCOL)
+                queue.append(_Task(next_id, item, payload))
+                next_id += 1
+            for depth in range(1, self.depth + 1):
                 for w in list(self._pool):
                     if not queue:
-                        break
-                    if w.ready and w.task is None:
-                        task = queue.popleft()
-                        try:
-                            w.conn.send_bytes(pickle.dumps((task.id, fn, task.item),
-                                                           protocol=pickle.HIGHEST_PROTOCOL))
-                        except OSError:  # the worker died while idle: not this item's fault
-                            queue.appendleft(task)
+                        return
+                    if not w.ready or len(w.tasks) >= depth:
+                        continue
+                    if w.tasks and (len(queue[0].payload) > self._PIPELINE_MAX_BYTES
+                                    or len(w.tasks[-1].payload) > self._PIPELINE_MAX_BYTES):
+                        continue
+                    task = queue.popleft()
+                    try:
+                        w.send(task, timeout)
+                    except OSError:  # the worker died: this item was never sent
+                        queue.appendleft(task)
+                        if not w.tasks:
                             self._discard(w)
-                            continue
-                        task.attempts += 1
-                        # until the worker says "started", only the (generous) warm-up limit applies
-                        w.task, w.deadline = task, time.monotonic() + max(timeout, WARM_UP_TIMEOUT_S)
-                        w.started = False
-                busy = [w for w in self._pool if w.task is not None]
+                        # else: its death is handled (and its running item charged) by _poll
+
+        try:
+            while True:
+                feed()
+                busy = [w for w in self._pool if w.tasks]
                 starting = [w for w in self._pool if not w.ready]
                 if not busy and not starting and not queue:
                     return
-                # 3. start workers for waiting items, up to the pool size
-                for _ in range(min(self.workers - len(self._pool), len(queue) - len(starting))):
+                # start workers for waiting items, up to the pool size
+                idle = sum(1 for w in self._pool if w.ready and not w.tasks)
+                for _ in range(min(self.workers - len(self._pool), len(queue) - len(starting) - idle)):
                     starting.append(self._spawn())
-                # 4. wait for a result, a ready message, a death or the nearest deadline
+                # wait for a message, a death or the nearest deadline
                 watched = busy + starting
                 wait_s = min((w.deadline for w in busy), default=math.inf) - time.monotonic()
                 objs = [w.conn for w in watched] + [w.process.sentinel for w in watched]
                 ready = set(wait(objs, timeout=None if math.isinf(wait_s) else max(0.0, wait_s)))
-                now = time.monotonic()
-                finished = []
+                finished: list[tuple[Any, Any]] = []
                 for w in watched:
-                    outcome = self._poll(w, w.conn in ready, w.process.sentinel in ready, now, timeout, retries,
-                                         queue)
-                    if outcome is not None:
-                        finished.append(outcome)
+                    self._poll(w, w.conn in ready, w.process.sentinel in ready, timeout, retries, queue, finished)
+                if finished:
+                    feed()  # workers get their next items before the consumer commits these
                 yield from finished
         finally:
             # abandoned items (interrupt, consumer stopped early): their workers are killed so
             # that no stale result can reach the next run()
-            for w in [w for w in self._pool if w.task is not None]:
+            for w in [w for w in self._pool if w.tasks]:
                 self._discard(w)
 
-    def _poll(self, w: _Worker, readable: bool, dead: bool, now: float, timeout: float, retries: int,
-              retry: deque) -> tuple[Any, Any] | None:
-        if readable:
+    def _poll(self, w: _Worker, readable: bool, dead: bool, timeout: float, retries: int, queue: deque,
+              finished: list) -> None:
+        """Handle everything ``w`` has to say: messages, then death or a passed deadline."""
+        while readable:
             try:
                 message = pickle.loads(w.conn.recv_bytes())
             except (EOFError, OSError):
-                message = None
-            if message is not None:
-                kind = message[0]
-                if kind == "ready":
-                    w.ready = True
-                    self._start_failures = 0
-                    return None
-                if kind == "started":  # warm-up done: the run's own clock starts now
-                    w.deadline, w.started = now + timeout, True
-                    return None
-                task, w.task, w.deadline = w.task, None, math.inf
-                return task.item, message[2]
-            dead = True
+                dead = True
+                break
+            now = time.monotonic()
+            if message[0] == "ready":
+                w.ready = True
+                self._start_failures = 0
+            elif message[0] == "started":  # warm-up done: the run's own clock starts now
+                w.deadline, w.started = now + timeout, True
+            else:
+                task = w.tasks.popleft()
+                finished.append((task.item, message[2]))
+                if w.tasks:
+                    w._arm(now, timeout)
+                else:
+                    w.deadline, w.started = math.inf, False
+            try:
+                readable = w.conn.poll(0)
+            except (EOFError, OSError):
+                dead = True
+                break
         if dead or not w.process.is_alive():
             how = w.describe_exit()
-            task = w.task
-            self._discard(w)
-            if task is None:
-                self._start_failures += 1
-                if self._start_failures >= _START_FAILURES_ALLOWED:
-                    raise ExecutorError(f"worker processes die on start-up ({how}); see their stderr above")
-                return None
+            if not w.tasks:
+                self._discard(w, queue)
+                if not w.ready:
+                    self._start_failures += 1
+                    if self._start_failures >= _START_FAILURES_ALLOWED:
+                        raise ExecutorError(f"worker processes die on start-up ({how}); see their stderr above")
+                return
+            task = w.tasks[0]  # the oldest item was the one running: it is charged, the rest go back
+            self._discard(w, queue)
             if task.attempts <= retries:
                 log.warning("worker %s while running an item (attempt %d of %d); retrying it",
                             how, task.attempts, retries + 1)
-                retry.appendleft(task)
-                return None
-            return task.item, RunFailure(
+                queue.appendleft(task)
+                return
+            finished.append((task.item, RunFailure(
                 "crashed", f"the worker process {how} while running this item "
-                f"(attempt {task.attempts} of {retries + 1})", task.attempts)
-        if w.task is not None and now >= w.deadline:
-            task, started = w.task, w.started
-            self._discard(w)
+                f"(attempt {task.attempts} of {retries + 1})", task.attempts)))
+            return
+        if w.tasks and time.monotonic() >= w.deadline:
+            task, started = w.tasks[0], w.started
+            self._discard(w, queue)
             what = (f"the run took longer than {timeout:g} s" if started else
                     f"the worker's warm-up (imports, set-up) took longer than {max(timeout, WARM_UP_TIMEOUT_S):g} s")
-            return task.item, RunFailure("timeout", f"{what}; its worker was stopped", task.attempts)
-        return None
+            finished.append((task.item, RunFailure("timeout", f"{what}; its worker was stopped", task.attempts)))
 
     def close(self) -> None:
         for w in list(self._pool):
