@@ -16,29 +16,24 @@ import numpy as np
 from harness.errors import BadInputError
 
 
-def _goal_set(situation, robot, goal_spec):
-    # same seed as the pipeline's goal-set builder, so both see the same goals
-    from harness.world.goalset import build_goal_set
-
-    return build_goal_set(robot, situation.scene(), np.asarray(situation.start), n_yaw=goal_spec.yaw_samples,
-                          grasp_height=goal_spec.grasp_height, ik_restarts=goal_spec.ik_restarts,
-                          seed=int(situation.key()[:8], 16))
-
-
 def inspect_suite(suite, robot=None, split: str | None = None, situation: int | None = None) -> dict:
     """Summary of every split the suite defines, or one situation with its goals.
 
     Returns ``{"splits": {NAME: {"situations": N, "goals_per_situation": {"mean", "min", "max"},
     "dropped": {REASON: N}}}}``, or, with ``split`` and ``situation``, the situation's
     :meth:`~harness.world.situations.Situation.to_dict` plus ``goals``:
-    ``[{"yaw_index", "yaw", "q"}]``. A situation whose goals are all dropped is counted (min 0),
-    not an error: this command is how one finds it.
+    ``[{"yaw_index", "yaw", "q"}]``. Situations are built as ``harness run`` builds them
+    (:mod:`harness.world.builder`): one keeping fewer than ``min_goals`` goals is redrawn, and
+    ``redrawn`` counts them.
     """
+    from harness.store import default_cache_dir
+    from harness.world.builder import build_world
     from harness.world.robot import load_robot
-    from harness.world.situations import sample_situation, sample_situations
+    from harness.world.situations import check_split
 
     robot = robot if robot is not None else load_robot(suite.robot)
     goal_spec = suite.task.goal_set
+    cache = default_cache_dir() / "goalsets"
     if situation is not None or split is not None:
         if split is None or situation is None:
             raise BadInputError("inspect: --split and --situation go together")
@@ -47,25 +42,26 @@ def inspect_suite(suite, robot=None, split: str | None = None, situation: int | 
         spec = suite.splits[split]
         if not 0 <= situation < spec.count:
             raise BadInputError(f"inspect: split {split!r} has situations 0..{spec.count - 1}, not {situation}")
-        from harness.world.situations import check_split
-
         check_split(split, spec, robot)
-        s = sample_situation(split, spec, robot, situation)
-        out = s.to_dict()
+        w = build_world(split, spec, situation, robot, goal_spec, cache)
+        out = w.situation.to_dict()
         out["goals"] = [{"yaw_index": g.yaw_index, "yaw": g.yaw, "q": [float(v) for v in g.q]}
-                        for g in _goal_set(s, robot, goal_spec).goals]
+                        for g in w.goal_set.goals]
         return out
     splits = {}
     for name, spec in suite.splits.items():
-        counts, dropped = [], Counter()
-        for s in sample_situations(name, spec, robot):
-            gs = _goal_set(s, robot, goal_spec)
-            counts.append(len(gs.goals))
-            dropped.update(gs.dropped.values())
+        counts, dropped, redrawn = [], Counter(), 0
+        check_split(name, spec, robot)
+        for i in range(spec.count):
+            w = build_world(name, spec, i, robot, goal_spec, cache)
+            counts.append(len(w.goal_set.goals))
+            dropped.update(w.goal_set.dropped.values())
+            redrawn += w.redraws > 0
         splits[name] = {
             "situations": len(counts),
             "goals_per_situation": {"mean": float(np.mean(counts)), "min": int(min(counts)), "max": int(max(counts))},
             "dropped": dict(sorted(dropped.items())),
+            "redrawn": redrawn,
         }
     return {"splits": splits}
 

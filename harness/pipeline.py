@@ -6,10 +6,7 @@ Each stage is a function of its inputs and the suite's seeds (DESIGN §2). Only 
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,23 +15,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import FAILED_STATUSES, GoalTable
-from harness.errors import BadInputError, SceneError
+from harness.api import GoalTable
+from harness.errors import BadInputError
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.suite import Suite, load_suite
+from harness.world.builder import World, build_worlds  # noqa: F401 (re-exported)
 
 log = logging.getLogger("harness")
 
-GOALSET_CACHE_VERSION = 1
-
-
-@dataclass
-class World:
-    """One situation with its scene and goal set."""
-
-    situation: Any
-    scene: Any
-    goal_set: Any
 
 
 @dataclass
@@ -42,71 +30,6 @@ class RunResult:
     exit_code: int
     out_dir: Path
     leaderboard: dict = field(default_factory=dict)
-
-
-# ---------------------------------------------------------------------------------------------
-# Situations and goal sets
-# ---------------------------------------------------------------------------------------------
-def _goalset_key(situation, spec) -> str:
-    payload = {"situation": json.loads(situation.canonical_json()), "goal_set": spec.model_dump(mode="json"),
-               "version": GOALSET_CACHE_VERSION}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
-
-
-def _goalset_to_json(gs) -> dict:
-    return {
-        "n_yaw": gs.n_yaw,
-        "goals": [{"yaw_index": g.yaw_index, "yaw": g.yaw, "q": list(map(float, g.q))} for g in gs.goals],
-        "free": [bool(x) for x in gs.free],
-        "dropped": {str(k): v for k, v in gs.dropped.items()},
-    }
-
-
-def build_worlds(suite: Suite, robot, cache_dir: Path | None) -> dict[str, list[World]]:
-    """Sample every split the experiments use and build (or load) each situation's goal set."""
-    from harness.world.goalset import Goal, GoalSet, build_goal_set, grasp_region_for
-    from harness.world.situations import sample_situations
-
-    spec = suite.task.goal_set
-    cache = Path(cache_dir) / "goalsets" if cache_dir else None
-    if cache:
-        cache.mkdir(parents=True, exist_ok=True)
-    worlds: dict[str, list[World]] = {}
-    for split in suite.used_splits():
-        items = []
-        for situation in sample_situations(split, suite.splits[split], robot):
-            scene = situation.scene()
-            path = cache / f"{_goalset_key(situation, spec)}.json" if cache else None
-            gs = None
-            if path is not None and path.exists():
-                try:
-                    d = json.loads(path.read_text())
-                    region = grasp_region_for(situation, spec.grasp_height, robot)
-                    gs = GoalSet(
-                        region=region, n_yaw=d["n_yaw"],
-                        goals=[Goal(g["yaw_index"], g["yaw"], np.asarray(g["q"])) for g in d["goals"]],
-                        free=np.asarray(d["free"], dtype=bool),
-                        dropped={int(k): v for k, v in d["dropped"].items()},
-                    )
-                except (ValueError, KeyError, OSError):
-                    gs = None  # unreadable cache entry: recompute it
-            if gs is None:
-                gs = build_goal_set(robot, scene, np.asarray(situation.start), n_yaw=spec.yaw_samples,
-                                    grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
-                                    seed=int(situation.key()[:8], 16))
-                if path is not None:
-                    tmp = path.with_suffix(f".tmp{os.getpid()}")
-                    tmp.write_text(json.dumps(_goalset_to_json(gs)))
-                    os.replace(tmp, path)
-            if not gs.goals:
-                reasons = ", ".join(sorted(set(gs.dropped.values()))) or "none"
-                raise SceneError(
-                    f"split {split!r}, situation {situation.index}: every one of the {gs.n_yaw} goals was "
-                    f"dropped (reasons: {reasons}); widen the split's target or clutter ranges"
-                )
-            items.append(World(situation, scene, gs))
-        worlds[split] = items
-    return worlds
 
 
 # ---------------------------------------------------------------------------------------------
@@ -138,7 +61,6 @@ def _n_waypoints(suite: Suite, plugins: PluginManager) -> int:
 
 def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process", workers=None,
               scheduler=None, fresh: bool = False, plugins: PluginManager | None = None) -> RunResult:
-    from harness.evaluation import evaluate_experiment
     from harness.executors import make_executor
     from harness.experience import build_experience, make_spec
     from harness.features import build_feature_table
@@ -159,6 +81,10 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
 
     robot = load_robot(suite.robot)
     worlds = build_worlds(suite, robot, cache)
+    redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
+    if redrawn:
+        log.info("%d situations were redrawn for having fewer than %d goals", redrawn,
+                 suite.task.goal_set.min_goals)
     grasp_height = suite.task.goal_set.grasp_height
 
     specs = [
@@ -183,6 +109,11 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                 _run_experiment(exp, suite, table, plugins, method_factories, runner, store)
                 for exp in suite.experiments
             ]
+        images = None
+        if suite.report.render and suite.report.figures:
+            from harness.report.render import report_images
+
+            images = report_images(worlds, runs, experiments, store, robot, suite)
     finally:
         store.close()
 
@@ -195,7 +126,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         "failures": dict(summary.failures),
     }
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
-                                figures=suite.report.figures)
+                                figures=suite.report.figures, extra_images=images)
     failed = sum(summary.failures.values())
     return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
 
@@ -225,7 +156,7 @@ def _variants_of(factory, method_spec) -> list[str | None]:
 
 
 def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store):
-    from harness.evaluation import evaluate_experiment
+    from harness.evaluation import MethodRun, evaluate_experiment
     from harness.features import domain_adapt
 
     all_columns = [c for _, p in _feature_plugins(suite, plugins) for c in p.columns]
@@ -246,7 +177,7 @@ def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, 
         for variant in _variants_of(factory, m):
             grid = factory.hyperparameter_grid(variant) if hasattr(factory, "hyperparameter_grid") else {}
             grid = {k: v for k, v in grid.items() if k not in m.params}  # a fixed parameter is not searched
-            methods.append((factory, m.learner, variant, dict(m.params), grid))
+            methods.append((factory, MethodRun(m.learner, variant, dict(m.params), grid)))
     return evaluate_experiment(
         exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
         runner, seed=suite.report.seed, goal_counts=exp.goal_counts,
@@ -274,6 +205,3 @@ def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executo
 
     return run
 
-
-def failed(status: str) -> bool:
-    return status in FAILED_STATUSES

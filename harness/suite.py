@@ -84,11 +84,11 @@ class ClutterSpec(Strict):
     distance ``distance`` from the target's axis, at least ``min_clearance`` from the target and
     from each other, and inside the table top."""
 
-    count: tuple[int, int] = (2, 4)
+    count: tuple[int, int] = (1, 3)
     types: list[Literal["box", "cylinder"]] = Field(default_factory=lambda: ["box", "cylinder"], min_length=1)
-    size: tuple[float, float] = (0.04, 0.12)
-    height: tuple[float, float] = (0.1, 0.35)
-    distance: tuple[float, float] = (0.1, 0.3)
+    size: tuple[float, float] = (0.04, 0.1)
+    height: tuple[float, float] = (0.05, 0.3)
+    distance: tuple[float, float] = (0.2, 0.45)
     min_clearance: float = Field(0.03, ge=0.0)
 
     _count = field_validator("count")(_range(lo_min=0))
@@ -119,6 +119,13 @@ class GoalSetSpec(Strict):
     yaw_samples: int = Field(16, ge=1, le=64)
     grasp_height: float = Field(0.0, description="grasp point height above the bottle's centre, m")
     ik_restarts: int = Field(6, ge=1, le=64)
+    min_goals: int = Field(3, ge=1, le=64, description="a situation keeping fewer goals is redrawn")
+
+    @model_validator(mode="after")
+    def _min_goals_fit(self):
+        if self.min_goals > self.yaw_samples:
+            raise ValueError(f"min_goals ({self.min_goals}) exceeds yaw_samples ({self.yaw_samples})")
+        return self
 
 
 class TaskSpec(Strict):

@@ -115,20 +115,25 @@ def check_situation(suite, split: str, index: int, where: str) -> None:
                             f"situations (0..{count - 1})")
 
 
-def _situation(suite, split: str, index: int, robot):
-    """Situation ``index`` of the split, sampled exactly as ``harness run`` samples it."""
-    from harness.world.situations import check_split, sample_situation
+def _world(suite, split: str, index: int, robot):
+    """Situation ``index`` of the split with its goal set, built exactly as ``harness run`` builds it
+    (:mod:`harness.world.builder`: same redraws, same cached goal sets)."""
+    from harness.store import default_cache_dir
+    from harness.world.builder import build_world
+    from harness.world.situations import check_split
 
     spec = suite.splits[split]
     check_split(split, spec, robot)
-    return sample_situation(split, spec, robot, index)
+    return build_world(split, spec, index, robot, suite.task.goal_set, default_cache_dir() / "goalsets")
+
+
+def _situation(suite, split: str, index: int, robot):
+    return _world(suite, split, index, robot).situation
 
 
 def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: bool, run_dir: Path,
                       cache_dir, experiment: str | None) -> Picture:
     """What ``harness render`` shows (see :data:`render_command`)."""
-    from harness.world.situations import goal_set_for
-
     sid = situation.situation_id
     runs = _read_table(run_dir, "runs") if run_dir.is_dir() else None
     if method is None:
@@ -140,7 +145,8 @@ def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: b
         if not len(goals):  # no runs to read the goals from: solve the IK as the run would
             if runs is None:
                 note = f"no runs.csv in {run_dir} (pass --run DIR of a finished run)"
-            goals, _ = situation_goals(situation, None, goal_set_for(situation, robot, suite.task.goal_set))
+            world = _world(suite, situation.split, situation.index, robot)
+            goals, _ = situation_goals(situation, None, world.goal_set)
         return goals_picture(situation, goals, f"{suite.name}: {sid}, every goal by final cost", note)
 
     choices = _read_table(run_dir, "choices") if run_dir.is_dir() else None

@@ -241,9 +241,14 @@ def _sample_start(split_name: str, index: int, spec, robot, scene: Scene, rng: n
     )
 
 
-def sample_situation(split_name: str, spec, robot, index: int) -> Situation:
-    """Situation ``index`` of a split (its generator: ``SeedSequence([spec.seed, index])``)."""
-    rng = np.random.default_rng(np.random.SeedSequence([int(spec.seed), int(index)]))
+def sample_situation(split_name: str, spec, robot, index: int, attempt: int = 0) -> Situation:
+    """Situation ``index`` of a split (its generator: ``SeedSequence([spec.seed, index])``).
+
+    ``attempt > 0`` draws a replacement for a situation the caller rejected (too few usable goals,
+    see :func:`harness.world.builder.build_world`) from ``SeedSequence([spec.seed, index, attempt])``.
+    """
+    entropy = [int(spec.seed), int(index)] + ([int(attempt)] if attempt else [])
+    rng = np.random.default_rng(np.random.SeedSequence(entropy))
     table = Box(_floats(spec.table.size), _floats(spec.table.position))
     z_top = _table_top(table)[4]
     t = spec.target
