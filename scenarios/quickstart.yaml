@@ -16,7 +16,7 @@ splits:
     seed: 1003
     start: {perturbation: 0.3}
     target: {x: [0.5, 0.7], y: [-0.25, 0.25]}
-    clutter: {count: [3, 5], distance: [0.09, 0.25]}
+    clutter: {count: [2, 4], size: [0.04, 0.12], distance: [0.18, 0.4]}
 experiments:
   - {name: main, train: train, validation: validation, test: test}
 methods:
