@@ -161,55 +161,120 @@ def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
 
 
 @njit(cache=True)
-def descend(
-    xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius, sphere_reach,
-    box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
-    lam, w, learning_rate, learning_rate_decay, max_iterations, tolerance, joint_update_limit,
-    lower, upper, chol_l, chol_m, a_col, free_goal,
-    grasp_joint, grasp_placement, center, feasible_tol, history,
-):
+def _evaluate(xi, kernel, lam, w, g_obs, work):
+    """U = λ f_prior + w f_obs of ``xi``, writing ∇f_obs into ``g_obs``; returns (U, f_prior, f_obs)."""
+    (parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
+     sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps) = kernel
+    X, C, G, W, U, Ow, Zw = work
+    f_obs = obstacle_cost_and_gradient(
+        xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
+        sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, g_obs,
+        X, C, G, W, U, Ow, Zw)
+    T, n = xi.shape
+    s = 0.0
+    for t in range(T - 1):
+        for k in range(n):
+            d = xi[t + 1, k] - xi[t, k]
+            s += d * d
+    f_prior = 0.5 * s * (T - 1)
+    return lam * f_prior + w * f_obs, f_prior, f_obs
+
+
+@njit(cache=True)
+def _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+            h, C, grad, G, delta):
+    """One covariant step of ``xi`` in place: Δ = -rate A⁻¹∇U (or the projected step), capped, clipped."""
+    T, n = xi.shape
+    N = grad.shape[0]
+    dt = 1.0 / (T - 1)
+    for i in range(N):
+        t = i + 1
+        for k in range(n):
+            gp = (xi[t, k] - xi[t - 1, k]) / dt
+            if t < T - 1:
+                gp -= (xi[t + 1, k] - xi[t, k]) / dt
+            grad[i, k] = lam * gp + w * g_obs[t, k]
+    _cholesky_solve(chol_l, chol_m, grad, G)
+    if free_goal:
+        _projected_step(G, a_col, xi[T - 1], h, C, rate, lower, upper, delta)
+    else:
+        for i in range(N):
+            for k in range(n):
+                delta[i, k] = -rate * G[i, k]
+    if joint_update_limit > 0.0:
+        peak = 0.0
+        for i in range(N):
+            for k in range(n):
+                peak = max(peak, abs(delta[i, k]))
+        if peak > joint_update_limit:
+            scale = joint_update_limit / peak
+            for i in range(N):
+                for k in range(n):
+                    delta[i, k] *= scale
+    for i in range(N):
+        for k in range(n):
+            v = xi[i + 1, k] + delta[i, k]
+            xi[i + 1, k] = min(max(v, lower[k]), upper[k])
+
+
+@njit(cache=True)
+def _goal_residual(xi, kernel, grasp, h, C):
+    """h, C at the last waypoint; returns |h|."""
+    grasp_joint, grasp_placement, center = grasp
+    grasp_residual_jacobian(xi[xi.shape[0] - 1], kernel[0], kernel[1], kernel[2], grasp_joint, grasp_placement,
+                            center, h, C)
+    hn = 0.0
+    for r in range(h.shape[0]):
+        hn += h[r] * h[r]
+    return np.sqrt(hn)
+
+
+@njit(cache=True)
+def scratch(xi, kernel, free_goal):
+    """Work arrays of one run (kernel workspace, gradients, step, h, C), allocated once per run."""
+    T, n = xi.shape
+    S = kernel[5].shape[0]
+    N = T - 1 if free_goal else T - 2
+    work = (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
+            np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
+    return work, np.empty((T, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty(5), np.empty((5, n))
+
+
+@njit(cache=True)
+def one_iteration(xi, kernel, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+                  grasp, work_arrays):
+    """Cost, gradient and one update of ``xi`` in place (what :func:`descend` does per iteration,
+    ``work_arrays`` from :func:`scratch`); returns U before the update. For benchmarks and tests."""
+    work, g_obs, grad, G, delta, h, C = work_arrays
+    U, f_prior, f_obs = _evaluate(xi, kernel, lam, w, g_obs, work)
+    if free_goal:
+        _goal_residual(xi, kernel, grasp, h, C)
+    _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+            h, C, grad, G, delta)
+    return U
+
+
+@njit(cache=True)
+def descend(xi, kernel, lam, w, learning_rate, learning_rate_decay, max_iterations, tolerance,
+            joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal, grasp, feasible_tol, history):
     """Run the covariant descent in place on ``xi`` (T, n); returns (status, iterations, U, f_prior, f_obs).
 
-    ``history`` (max_iterations + 1,) receives U before every update and U of the final iterate.
-    ``joint_update_limit <= 0`` disables the step cap.
+    ``kernel`` is :attr:`FastObstacleCost.args`, ``grasp`` = (grasp joint, grasp placement (4,4),
+    region centre (3,)). ``history`` (max_iterations + 1,) receives U before every update and U of
+    the final iterate. ``joint_update_limit <= 0`` disables the step cap.
     """
-    T, n = xi.shape
-    hi = T if free_goal else T - 1
-    N = hi - 1
-    dt = 1.0 / (T - 1)
-    g_obs = np.empty((T, n))
-    S = sphere_radius.shape[0]
-    X, Cs, Gs, W, Us, Ow, Zw = (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
-                                np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
-    grad = np.empty((N, n))
-    G = np.empty((N, n))
-    delta = np.empty((N, n))
-    h = np.empty(5)
-    C = np.empty((5, n))
+    work, g_obs, grad, G, delta, h, C = scratch(xi, kernel, free_goal)
     prev = np.inf
     rate = learning_rate
     it = 0
     status = MAX_ITERATIONS
-    U = np.nan
-    f_prior = np.nan
-    f_obs = np.nan
     while True:
-        f_obs = obstacle_cost_and_gradient(
-            xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
-            sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, g_obs,
-            X, Cs, Gs, W, Us, Ow, Zw)
-        s = 0.0
-        for t in range(T - 1):
-            for k in range(n):
-                d = xi[t + 1, k] - xi[t, k]
-                s += d * d
-        f_prior = 0.5 * s / dt
-        U = lam * f_prior + w * f_obs
+        U, f_prior, f_obs = _evaluate(xi, kernel, lam, w, g_obs, work)
         history[it] = U
         finite = np.isfinite(U)
         if finite:
-            for t in range(T):
-                for k in range(n):
+            for t in range(g_obs.shape[0]):
+                for k in range(g_obs.shape[1]):
                     if not np.isfinite(g_obs[t, k]):
                         finite = False
         if not finite:
@@ -217,11 +282,7 @@ def descend(
             break
         feasible = True
         if free_goal:
-            grasp_residual_jacobian(xi[T - 1], parent, placement, axis, grasp_joint, grasp_placement, center, h, C)
-            hn = 0.0
-            for r in range(5):
-                hn += h[r] * h[r]
-            feasible = np.sqrt(hn) <= feasible_tol
+            feasible = _goal_residual(xi, kernel, grasp, h, C) <= feasible_tol
         if np.isfinite(prev) and abs(prev - U) <= tolerance * abs(prev) and feasible:
             status = CONVERGED
             break
@@ -230,34 +291,8 @@ def descend(
         if U > prev:
             rate *= learning_rate_decay
         prev = U
-        for i in range(N):
-            t = i + 1
-            for k in range(n):
-                gp = (xi[t, k] - xi[t - 1, k]) / dt
-                if t < T - 1:
-                    gp -= (xi[t + 1, k] - xi[t, k]) / dt
-                grad[i, k] = lam * gp + w * g_obs[t, k]
-        _cholesky_solve(chol_l, chol_m, grad, G)
-        if free_goal:
-            _projected_step(G, a_col, xi[T - 1], h, C, rate, lower, upper, delta)
-        else:
-            for i in range(N):
-                for k in range(n):
-                    delta[i, k] = -rate * G[i, k]
-        if joint_update_limit > 0.0:
-            peak = 0.0
-            for i in range(N):
-                for k in range(n):
-                    peak = max(peak, abs(delta[i, k]))
-            if peak > joint_update_limit:
-                scale = joint_update_limit / peak
-                for i in range(N):
-                    for k in range(n):
-                        delta[i, k] *= scale
-        for i in range(N):
-            for k in range(n):
-                v = xi[i + 1, k] + delta[i, k]
-                xi[i + 1, k] = min(max(v, lower[k]), upper[k])
+        _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+                h, C, grad, G, delta)
         it += 1
     return status, it, U, f_prior, f_obs
 
@@ -274,6 +309,19 @@ def grasp_matches(robot, region, q: np.ndarray, tol: float = 1e-9) -> bool:
     return h_ref.shape == h.shape and np.allclose(h, h_ref, atol=tol) and np.allclose(C, C_ref, atol=tol)
 
 
+def grasp_arguments(robot, region) -> tuple:
+    """The ``grasp`` argument of :func:`descend` (any centre when there is no region)."""
+    chain = robot.chain
+    center = np.zeros(3) if region is None else np.asarray(region.center, dtype=np.float64)
+    return int(chain.grasp_joint), np.ascontiguousarray(chain.grasp_placement, dtype=np.float64), center
+
+
+def metric_arguments(metric) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cholesky factor (l, m) of A and the last column of A⁻¹, for :func:`descend`."""
+    chol_l, chol_m = tridiagonal_cholesky(np.asarray(metric.A))
+    return chol_l, chol_m, np.ascontiguousarray(metric.A_inv[:, -1])
+
+
 def fused_descent(field, xi0: np.ndarray, metric, *, learning_rate: float, learning_rate_decay: float,
                   smoothness_cost_weight: float, obstacle_cost_weight: float, max_iterations: int,
                   convergence_tolerance: float, joint_update_limit: float | None, robot, region=None,
@@ -286,19 +334,14 @@ def fused_descent(field, xi0: np.ndarray, metric, *, learning_rate: float, learn
     from harness_plugins.optimizers.covariant import DescentResult
 
     xi = np.array(xi0, dtype=np.float64, order="C")
-    chol_l, chol_m = tridiagonal_cholesky(np.asarray(metric.A))
-    a_col = np.ascontiguousarray(metric.A_inv[:, -1])
-    chain = robot.chain
-    center = np.zeros(3) if region is None else np.asarray(region.center, dtype=np.float64)
+    chol_l, chol_m, a_col = metric_arguments(metric)
     history = np.full(int(max_iterations) + 1, np.nan)
     status, iterations, U, f_prior, f_obs = descend(
-        xi, *field.args,
-        float(smoothness_cost_weight), float(obstacle_cost_weight), float(learning_rate),
+        xi, field.args, float(smoothness_cost_weight), float(obstacle_cost_weight), float(learning_rate),
         float(learning_rate_decay), int(max_iterations), float(convergence_tolerance),
         -1.0 if joint_update_limit is None else float(joint_update_limit),
         np.ascontiguousarray(robot.lower, dtype=np.float64), np.ascontiguousarray(robot.upper, dtype=np.float64),
-        chol_l, chol_m, a_col, bool(metric.free_goal),
-        int(chain.grasp_joint), np.ascontiguousarray(chain.grasp_placement, dtype=np.float64), center,
+        chol_l, chol_m, a_col, bool(metric.free_goal), grasp_arguments(robot, region),
         float(feasible_tol), history,
     )
     message = f"non-finite cost or gradient at iteration {iterations}" if status == DIVERGED else ""

@@ -140,3 +140,27 @@ def test_nan_mid_run_is_diverged():
                             joint_update_limit=None)
     assert run.status == "diverged" and run.iterations == 3
     assert "iteration 3" in run.message
+
+
+def test_one_compiled_iteration_is_one_python_iteration(panda, clutter, region, grasp_goal):
+    from harness_plugins.optimizers.covariant_numba import grasp_arguments, metric_arguments, one_iteration, scratch
+
+    opt = GoalSetChomp()
+    field = FastObstacleCost(panda, clutter, opt.collision_clearance)
+    metric = smoothness_metric(64, True)
+    xi0 = straight_line(panda.nominal, grasp_goal, 64)
+    xi = xi0.copy()
+    U = one_iteration(xi, field.args, opt.smoothness_cost_weight, opt.obstacle_cost_weight, opt.learning_rate,
+                      opt.joint_update_limit, panda.lower, panda.upper, *metric_arguments(metric), True,
+                      grasp_arguments(panda, region), scratch(xi, field.args, True))
+    plain = GoalSetChomp(fused=False, max_iterations=1, convergence_tolerance=0.0)
+    problem = Problem(panda, clutter, panda.nominal, grasp_goal, region)
+    step, _ = plain._step(problem, metric)
+    run = covariant_descent(xi0, field, metric, step, learning_rate=opt.learning_rate, learning_rate_decay=0.5,
+                            smoothness_cost_weight=opt.smoothness_cost_weight,
+                            obstacle_cost_weight=opt.obstacle_cost_weight, max_iterations=1,
+                            convergence_tolerance=0.0, joint_update_limit=opt.joint_update_limit,
+                            lower=panda.lower, upper=panda.upper)
+    assert U == pytest.approx(run.cost_history[0], rel=1e-12)
+    assert np.max(np.abs(xi - run.trajectory)) <= 1e-12
+    assert np.max(np.abs(xi - xi0)) > 1e-3

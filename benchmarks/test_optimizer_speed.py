@@ -1,0 +1,213 @@
+"""Optimizer speed (DESIGN §8, issue 4 item 6): measured here, never asserted.
+
+Panda with its full sphere model (59 spheres), 64 waypoints, a cluttered table-top scene (the
+suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default parameters.
+
+- ``test_iteration_reference`` / ``test_iteration_fast``: one iteration -- cost, gradient and the
+  Goal Set CHOMP update -- on the same trajectory (the straight line to a goal), by the plain
+  reference (pinocchio per waypoint, Python update) and by the compiled path that runs use
+  (:func:`harness_plugins.optimizers.covariant_numba.one_iteration`). Target: fast >= 100x.
+- ``test_goalset_chomp_run``: ``GoalSetChomp().solve`` from the straight line, cycling over the
+  situation's goals (result includes the python-fcl check of the densely interpolated
+  trajectory); ``test_goalset_chomp_descent`` the same without that check. Target: median <= 20 ms.
+- ``test_numba_cold_start``: a fresh process compiling every kernel into an empty cache, against
+  one loading them from the cache.
+
+A summary (ratio, per-iteration cost inside runs, cold start) is printed after the module.
+Run with ``python -m pytest benchmarks/test_optimizer_speed.py --benchmark-only -q``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+from harness.api import Problem
+from harness.world.goalset import build_goal_set
+from harness.world.robot import load_robot
+from harness.world.scene import Box, Cylinder, Scene
+from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
+from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
+from harness_plugins.optimizers.covariant_numba import grasp_arguments, metric_arguments, one_iteration, scratch
+from harness_plugins.optimizers.goalset_chomp import GoalConstraint, GoalSetChomp, projected_step
+from harness_plugins.optimizers.trajectory import smoothness_metric, straight_line
+
+RESULTS: dict[str, float] = {}
+
+
+@pytest.fixture(scope="module")
+def setup(request):
+    robot = load_robot("panda")
+    # the scene of benchmarks/test_features_bench.py: 10 of 16 goals kept
+    scene = Scene(
+        table=Box(size=(0.8, 1.2, 0.2), position=(0.75, 0.0, 0.1)),
+        target=Cylinder(radius=0.03, height=0.2, position=(0.45, 0.0, 0.3)),
+        obstacles=(Box(size=(0.06, 0.08, 0.25), position=(0.45, 0.3, 0.325)),
+                   Cylinder(radius=0.04, height=0.3, position=(0.62, -0.2, 0.35)),
+                   Box(size=(0.1, 0.05, 0.15), position=(0.3, -0.28, 0.275))),
+    )
+    goal_set = build_goal_set(robot, scene, robot.nominal, n_yaw=16)
+    assert goal_set.goals, "the benchmark scene must leave some goals"
+    optimizer = GoalSetChomp()
+    problems = [Problem(robot, scene, robot.nominal, g.q, goal_set.region) for g in goal_set.goals]
+    # the iteration benchmarks use the straight line with the highest obstacle cost
+    field = FastObstacleCost(robot, scene, optimizer.collision_clearance, optimizer.include_target)
+    lines = [straight_line(p.start, p.goal, optimizer.n_waypoints) for p in problems]
+    worst = int(np.argmax([field(x)[0] for x in lines]))
+    optimizer.solve(problems[0])  # warm: numba cache loaded, collision checker built
+    request.config.pluginmanager.register(_Summary(), "optimizer-speed-summary")
+    return dict(robot=robot, scene=scene, region=goal_set.region, problems=problems, xi=lines[worst],
+                optimizer=optimizer, field=field)
+
+
+def _params(optimizer):
+    return optimizer.smoothness_cost_weight, optimizer.obstacle_cost_weight, optimizer.learning_rate
+
+
+def test_iteration_reference(benchmark, setup):
+    robot, opt = setup["robot"], setup["optimizer"]
+    ref = ReferenceObstacleCost(robot, setup["scene"], opt.collision_clearance, opt.include_target)
+    metric = smoothness_metric(opt.n_waypoints, True)
+    lam, w, rate = _params(opt)
+
+    def iteration():
+        xi = setup["xi"].copy()
+        f_obs, g_obs = ref(xi)
+        grad = lam * metric.gradient(xi)[metric.free] + w * g_obs[metric.free]
+        step = projected_step(metric, GoalConstraint(robot, setup["region"]), robot.lower, robot.upper)
+        delta = step(xi, metric.A_inv @ grad, rate)
+        delta *= min(1.0, opt.joint_update_limit / np.max(np.abs(delta)))
+        xi[metric.free] = np.clip(xi[metric.free] + delta, robot.lower, robot.upper)
+        return lam * metric.cost(xi) + w * f_obs, xi
+
+    benchmark.pedantic(iteration, rounds=15, iterations=1, warmup_rounds=1)
+    RESULTS["reference"] = benchmark.stats.stats.median
+    RESULTS["_ref_xi"] = iteration()[1]
+
+
+def test_iteration_fast(benchmark, setup):
+    robot, opt, field = setup["robot"], setup["optimizer"], setup["field"]
+    metric = smoothness_metric(opt.n_waypoints, True)
+    lam, w, rate = _params(opt)
+    chol_l, chol_m, a_col = metric_arguments(metric)
+    grasp = grasp_arguments(robot, setup["region"])
+    args = (field.args, lam, w, rate, opt.joint_update_limit, robot.lower, robot.upper, chol_l, chol_m, a_col,
+            True, grasp)
+    xi = setup["xi"].copy()
+    work = scratch(xi, field.args, True)  # once per run in descend
+
+    def iteration():
+        xi[:] = setup["xi"]
+        return one_iteration(xi, *args, work)
+
+    benchmark.pedantic(iteration, rounds=2000, iterations=1, warmup_rounds=10)
+    RESULTS["fast"] = benchmark.stats.stats.median
+    if "_ref_xi" in RESULTS:  # the same update as the reference's
+        RESULTS["max_update_difference"] = float(np.max(np.abs(xi - RESULTS["_ref_xi"])))
+
+
+def test_goalset_chomp_run(benchmark, setup):
+    opt, problems = setup["optimizer"], itertools.cycle(setup["problems"])
+    results = []
+
+    def run():
+        results.append(opt.solve(next(problems)))
+
+    benchmark.pedantic(run, rounds=6 * len(setup["problems"]), iterations=1)
+    RESULTS["run"] = benchmark.stats.stats.median
+    its = np.array([r.iterations for r in results])
+    RESULTS["run_iterations_median"] = float(np.median(its))
+    RESULTS["run_iterations_max"] = float(its.max())
+    RESULTS["run_converged"] = float(np.mean([r.status == "converged" for r in results]))
+    RESULTS["run_collision_free"] = float(np.mean([r.collision_free for r in results]))
+    benchmark.extra_info.update({k: v for k, v in RESULTS.items() if k.startswith("run_")})
+
+
+def test_goalset_chomp_descent(benchmark, setup):
+    """The same runs without the final python-fcl check (the optimizer's own share)."""
+    opt, problems = setup["optimizer"], itertools.cycle(setup["problems"])
+    evaluations = []
+
+    def run():
+        p = next(problems)
+        t0 = time.perf_counter()
+        r = opt.descend(p, opt.initial_trajectory(p))
+        evaluations.append((time.perf_counter() - t0, r.iterations + 2))  # + the final and the projected goal's
+
+    benchmark.pedantic(run, rounds=6 * len(setup["problems"]), iterations=1)
+    RESULTS["descent"] = benchmark.stats.stats.median
+    RESULTS["per_iteration_in_runs"] = float(np.median([t / k for t, k in evaluations]))
+
+
+_COLD = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from harness.api import Problem
+from harness.world.robot import load_robot
+from harness.world.goalset import grasp_region_for
+from harness.world.scene import Box, Cylinder, Scene
+from harness_plugins.optimizers.goalset_chomp import GoalSetChomp, project_goal
+robot = load_robot("panda")
+scene = Scene(Box((0.8, 1.2, 0.2), (0.75, 0.0, 0.1)), Cylinder(0.03, 0.2, (0.55, 0.05, 0.3)))
+region = grasp_region_for(scene, 0.0, robot)
+goal, _ = project_goal(robot, region, robot.nominal, max_iterations=200)
+t1 = time.perf_counter()
+GoalSetChomp(max_iterations=3).descend(Problem(robot, scene, robot.nominal, goal, region),
+                                       np.linspace(robot.nominal, goal, 64))
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def _first_call(cache_dir: str) -> tuple[float, float]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", _COLD], env=env, capture_output=True, text=True, check=True)
+    setup_s, first_s = map(float, out.stdout.split())
+    return setup_s, first_s
+
+
+def test_numba_cold_start(benchmark):
+    with tempfile.TemporaryDirectory() as cache:
+        def cold_then_warm():
+            RESULTS["cold_first_call"] = _first_call(cache)[1]   # empty cache: compiles
+            RESULTS["warm_first_call"] = _first_call(cache)[1]   # the cache just written
+
+        benchmark.pedantic(cold_then_warm, rounds=1, iterations=1)
+
+
+class _Summary:
+    """Prints the figures after pytest-benchmark's table (a pytest_terminal_summary hook)."""
+
+    def pytest_terminal_summary(self, terminalreporter):
+        _summary(terminalreporter)
+
+
+def _summary(tr):
+    if "fast" not in RESULTS:
+        return
+    ms = lambda s: f"{1e3 * s:.2f} ms"  # noqa: E731
+    lines = ["", "optimizer speed summary (medians)"]
+    if "reference" in RESULTS:
+        lines.append(f"  iteration: reference {ms(RESULTS['reference'])}, fast {1e6 * RESULTS['fast']:.1f} us, "
+                     f"ratio {RESULTS['reference'] / RESULTS['fast']:.0f}x (target >= 100x)")
+    if "max_update_difference" in RESULTS:
+        lines.append(f"  fast and reference updates differ by at most {RESULTS['max_update_difference']:.1e} rad")
+    if "run" in RESULTS:
+        lines.append(f"  Goal Set CHOMP run (solve, incl. python-fcl check): {ms(RESULTS['run'])} (target <= 20 ms); "
+                     f"iterations median {RESULTS['run_iterations_median']:.0f}, max {RESULTS['run_iterations_max']:.0f}; "
+                     f"converged {RESULTS['run_converged']:.0%}, collision free {RESULTS['run_collision_free']:.0%}")
+    if "descent" in RESULTS:
+        lines.append(f"  optimisation alone (no collision check): {ms(RESULTS['descent'])}; "
+                     f"{1e6 * RESULTS['per_iteration_in_runs']:.1f} us per iteration inside runs")
+    if "cold_first_call" in RESULTS:
+        lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
+                     f"from the cache {RESULTS['warm_first_call']:.2f} s")
+    for line in lines:
+        tr.write_line(line)
