@@ -113,7 +113,7 @@ def _load_npz_bytes(data: bytes) -> np.ndarray:
     return arr
 
 
-def _fsync_dir(path: Path) -> None:
+def _fsync_dir(path: str | Path) -> None:
     if os.name == "nt":  # directories cannot be opened for fsync on Windows
         return
     fd = os.open(path, os.O_RDONLY)
@@ -123,10 +123,13 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _write_atomic(path: Path, data: bytes) -> Path:
+def _write_atomic(path: str, data: bytes, made_dirs: set[str]) -> str:
     """Write ``data`` to a temp file next to ``path`` and fsync it; return the temp path."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    parent = os.path.dirname(path)
+    if parent not in made_dirs:
+        os.makedirs(parent, exist_ok=True)
+        made_dirs.add(parent)
+    tmp = os.path.join(parent, f".{os.path.basename(path)}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
     try:
         view = memoryview(data)
@@ -172,6 +175,13 @@ class Store:
         self.quarantine_dir = directory / "quarantine"
         self.quarantined: list[Path] = []  # what this store set aside since it was opened
         self._db = connection
+        self._dir_str = str(directory)
+        self._made_dirs: set[str] = set()
+        names, marks = ", ".join(RUN_COLUMNS), ", ".join("?" for _ in RUN_COLUMNS)
+        self._insert_sql = {
+            mode: f"INSERT OR {mode.upper()} INTO runs ({names}, created) VALUES ({marks}, ?)"
+            for mode in ("ignore", "replace")
+        }
 
     # -- opening -----------------------------------------------------------------------------
     @classmethod
@@ -348,31 +358,31 @@ class Store:
             return row
         if trajectory is None and row["status"] in _NEEDS_ARTIFACT:
             raise ValueError(f"run {key}: status {row['status']!r} needs its trajectory")
-        tmp = None
+        tmp = final = None
         if trajectory is not None:
             data = trajectory_npz_bytes(trajectory)
-            row["artifact"] = self.artifact_path(key).relative_to(self.directory).as_posix()
+            row["artifact"] = f"artifacts/{key[:2]}/{key}.npz"
             row["checksum"] = hashlib.sha256(data).hexdigest()
-            tmp = _write_atomic(self.artifact_path(key), data)
+            final = os.path.join(self._dir_str, row["artifact"])
+            tmp = _write_atomic(final, data, self._made_dirs)
         else:
             row["artifact"], row["checksum"] = "", ""
+        values = [_to_sql(c, row[c]) for c in RUN_COLUMNS] + [time.time()]
         try:
             self._db.execute("BEGIN IMMEDIATE")
             try:
-                if not replace:
+                # the write lock is held from here to COMMIT: no other driver can interleave
+                cur = self._db.execute(self._insert_sql["replace" if replace else "ignore"], values)
+                if cur.rowcount == 0:  # another driver stored this key first: keep its run
+                    self._db.execute("ROLLBACK")
                     existing = self._select(key)
                     if existing is not None:
-                        self._db.execute("ROLLBACK")
                         return existing
+                    raise StoreError(f"run {key} was neither stored nor found in {self.db_path}")
                 if tmp is not None:
-                    os.replace(tmp, self.artifact_path(key))
+                    os.replace(tmp, final)  # before COMMIT: a committed row always has its file
                     tmp = None
-                    _fsync_dir(self.artifact_path(key).parent)
-                placeholders = ", ".join("?" for _ in RUN_COLUMNS)
-                self._db.execute(
-                    f"INSERT OR REPLACE INTO runs ({', '.join(RUN_COLUMNS)}, created) VALUES ({placeholders}, ?)",
-                    [_to_sql(c, row[c]) for c in RUN_COLUMNS] + [time.time()],
-                )
+                    _fsync_dir(os.path.dirname(final))
                 self._db.execute("COMMIT")
             except BaseException:
                 if self._db.in_transaction:
@@ -380,8 +390,8 @@ class Store:
                 raise
         finally:
             if tmp is not None:
-                tmp.unlink(missing_ok=True)
-        return {c: _from_sql(c, _to_sql(c, row[c])) for c in RUN_COLUMNS}
+                os.unlink(tmp)
+        return {c: _from_sql(c, v) for c, v in zip(RUN_COLUMNS, values)}
 
     # -- quarantine --------------------------------------------------------------------------
     def _quarantine_run(self, row: dict, reason: str) -> Path:

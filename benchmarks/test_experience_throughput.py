@@ -1,0 +1,171 @@
+"""Experience throughput: optimizer runs/s of serial vs process executors (DESIGN §8, issue 5 item 7).
+
+Workload: 500 real Goal Set CHOMP runs (default parameters: 64 waypoints, up to 200 iterations)
+on sampled Panda situations with IK-solved goal sets, from a cold cache, through the real store
+(SQLite + fsynced .npz per run). Workers are started and warmed (imports, robot, numba cache)
+before the clock starts, so runs/s is the steady state; start-up is reported separately.
+
+Targets (never asserted, see ``extra_info`` and the printed table):
+>= 80 runs/s on 2 cores; >= 1.8x from 1 to 2 workers; peak memory (driver + workers) <= 1 GiB.
+CPU time per run (driver and workers) is recorded too: on a shared machine wall-clock runs/s
+depend on the other load (also recorded), CPU per run does not.
+
+Run with ``python -m pytest benchmarks/test_experience_throughput.py -s``.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import tempfile
+import threading
+import time
+
+import numpy as np
+import pytest
+
+N_RUNS = int(os.environ.get("HARNESS_BENCH_RUNS", "500"))
+RESULTS: dict[str, dict] = {}
+
+
+class PeakMemory:
+    """Peak memory of this process and all its descendants, sampled every 100 ms.
+
+    ``peak_rss`` sums resident sets, counting shared pages (libraries, numba's LLVM) once per
+    process; ``peak_pss`` (Linux) splits each shared page between the processes that map it,
+    so the sum is the memory the machine actually spends.
+    """
+
+    def __init__(self):
+        import psutil
+
+        self._me = psutil.Process()
+        self.peak_rss = self.peak_pss = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def _total(self) -> tuple[int, int]:
+        rss = pss = 0
+        for proc in [self._me, *self._me.children(recursive=True)]:
+            try:
+                info = proc.memory_full_info()
+            except Exception:  # noqa: BLE001 - a worker exiting while sampled
+                continue
+            rss += info.rss
+            pss += getattr(info, "pss", info.rss)
+        return rss, pss
+
+    def _sample(self) -> None:
+        while not self._stop.wait(0.1):
+            rss, pss = self._total()
+            self.peak_rss, self.peak_pss = max(self.peak_rss, rss), max(self.peak_pss, pss)
+
+    def __enter__(self):
+        self.peak_rss, self.peak_pss = self._total()
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+def _cpu_self() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _cpu_children() -> float:
+    """CPU seconds of the live worker processes (they are not waited for until close)."""
+    import psutil
+
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            t = child.cpu_times()
+            total += t.user + t.system
+        except Exception:  # noqa: BLE001
+            pass
+    return total
+
+
+@pytest.fixture(scope="module")
+def specs():
+    """At least N_RUNS specs: situations sampled until their goal sets hold enough goals."""
+    from harness.experience import make_spec
+    from harness.plugins import get_plugin_manager
+    from harness.suite import SplitSpec
+    from harness.world.goalset import build_goal_set
+    from harness.world.robot import load_robot
+    from harness.world.situations import sample_situations
+
+    plugins = get_plugin_manager()
+    robot = load_robot("panda")
+    out: list = []
+    for situation in sample_situations("bench", SplitSpec(count=N_RUNS, seed=7), robot):
+        gs = build_goal_set(robot, situation.scene(), np.asarray(situation.start), n_yaw=16,
+                            seed=int(situation.key()[:8], 16))
+        out += [make_spec(situation, g, 0.0, "goalset_chomp", {}, plugins) for g in gs.goals]
+        if len(out) >= N_RUNS:
+            break
+    return out[:N_RUNS]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def report():
+    yield
+    if not RESULTS:
+        return
+    print(f"\nexperience throughput, {N_RUNS} Goal Set CHOMP runs, cold cache, {os.cpu_count()} cores")
+    for name, r in RESULTS.items():
+        print(f"  {name:10s} {r['runs_per_s']:7.1f} runs/s  wall {r['wall_s']:6.2f} s  start-up "
+              f"{r['startup_s']:5.2f} s  peak PSS {r['peak_pss_mib']:5.0f} MiB (RSS {r['peak_rss_mib']:5.0f})  CPU/run driver "
+              f"{r['driver_cpu_ms_per_run']:5.1f} ms workers {r['worker_cpu_ms_per_run']:5.1f} ms  "
+              f"load {r['load_average_1min']:.1f}  failures {r['failures']}")
+    if "process-1" in RESULTS and "process-2" in RESULTS:
+        print(f"  speed-up 1 -> 2 workers: {RESULTS['process-2']['runs_per_s'] / RESULTS['process-1']['runs_per_s']:.2f}x")
+
+
+@pytest.mark.parametrize("kind,workers", [("serial", 1), ("process", 1), ("process", 2)],
+                         ids=["serial", "process-1", "process-2"])
+def test_experience_throughput(benchmark, specs, kind, workers):
+    from harness.executors import make_executor
+    from harness.experience import build_experience
+    from harness.store import Store
+
+    name = kind if kind == "serial" else f"{kind}-{workers}"
+    with PeakMemory() as mem, make_executor(kind, workers=workers) as ex:
+        t0 = time.monotonic()
+        with tempfile.TemporaryDirectory() as warm, Store.open(warm) as store:
+            # one run per worker (different situations) warms every worker outside the clock
+            build_experience(specs[-workers:], store, ex, progress=False)
+        startup = time.monotonic() - t0
+        summaries = []
+
+        def setup():
+            d = tempfile.mkdtemp(prefix="harness-bench-")
+            return (Store.open(d),), {}
+
+        cpu = {}
+
+        def run(store):
+            driver0, workers0 = _cpu_self(), _cpu_children()
+            try:
+                _, summary = build_experience(specs, store, ex, progress=False)
+            finally:
+                store.close()
+            cpu["driver"], cpu["workers"] = _cpu_self() - driver0, _cpu_children() - workers0
+            summaries.append(summary)
+
+        benchmark.pedantic(run, setup=setup, rounds=1, iterations=1)
+    summary = summaries[-1]
+    assert summary.optimizer_runs == len(specs)
+    n = summary.optimizer_runs
+    RESULTS[name] = dict(
+        runs_per_s=n / summary.wall_s, wall_s=summary.wall_s, startup_s=startup,
+        peak_rss_mib=mem.peak_rss / 2**20, peak_pss_mib=mem.peak_pss / 2**20, failures=summary.failures,
+        driver_cpu_ms_per_run=1e3 * cpu["driver"] / n, worker_cpu_ms_per_run=1e3 * cpu["workers"] / n,
+        driver_maxrss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        load_average_1min=os.getloadavg()[0],
+    )
+    benchmark.extra_info.update(RESULTS[name])
