@@ -41,30 +41,44 @@ class Chomp(Optimizer):
 
     Parameters
     ----------
-    learning_rate : float, default=0.2
-        1/η of the covariant update. Measured here: see the README's optimizer section
-        (MoveIt's 0.01 belongs to its unnormalised finite differences, not to this prior).
-    smoothness_cost_weight : float, default=0.1
-        λ, the weight of f_prior in U (MoveIt ``chomp_planning.yaml``: 0.1).
+    learning_rate : float, default=8.0
+        1/η_0 of the covariant update ξ ← ξ - (1/η) A⁻¹ ∇U. Measured (plugins/optimizers/README.md):
+        with λ = 0.003 the smoothness part of a step removes 2.4 % of the deviation from the
+        straight line, and the step cap and the decay below keep the obstacle part stable. MoveIt's
+        0.01 belongs to its unnormalised acceleration prior and does not transfer.
+    smoothness_cost_weight : float, default=0.003
+        λ in U = λ f_prior + w f_obs. Measured: MoveIt's 0.1 (``chomp_planning.yaml``) lets
+        the prior, which here is ½∫‖ξ'‖² over unit time (½‖goal - start‖² for a straight line),
+        pull goals into the table and the bottle: on 217 runs in 24 sampled situations
+        (``benchmarks/optimizer_defaults.py``) 0.003 gave 98 % collision-free results, 0.01 95 %,
+        0.1 75 %, while the goals' final costs still spread by a median 43 % per situation.
     obstacle_cost_weight : float, default=1.0
-        w, the weight of f_obs in U (MoveIt ``ChompParameters`` default: 1.0).
+        w in U (MoveIt ``ChompParameters`` default: 1.0).
     collision_clearance : float, default=0.1
-        ε of the obstacle potential, metres: spheres closer than this to an obstacle start to
-        cost (MoveIt uses 0.2; measured here, 0.1 keeps table-top goals distinguishable).
+        ε of the obstacle potential, metres: a sphere closer than this to an obstacle costs.
+        Measured (same runs): MoveIt's 0.2 makes every grasp pay for the table under the hand, so
+        goal costs spread only 14 % per situation (43 % at 0.1); 0.05 leaves more results in
+        collision (95 % free against 98 %).
     max_iterations : int, default=200
-        Update budget (DESIGN §8: "up to 200 iterations"; MoveIt ``ChompParameters``: 50).
+        Update budget (DESIGN §8 "up to 200 iterations"; MoveIt ``ChompParameters``: 50,
+        panda ``chomp_planning.yaml``: 500). Runs from straight lines need 27 (median), 65 (90th
+        percentile), 194 (max of 217).
     joint_update_limit : float, default=0.1
-        Largest change of any joint at any waypoint in one update, rad; the whole update is scaled
-        down to respect it (MoveIt: 0.1).
+        Largest change of any joint at any waypoint in one update, rad (MoveIt: 0.1). The whole
+        update is scaled down to respect it (MoveIt scales each joint's column; one common scale
+        keeps the Goal Set CHOMP step in the constraint's tangent space).
     n_waypoints : int, default=64
         T, rows of the trajectory including start and goal (DESIGN §8).
     convergence_tolerance : float, default=1e-3
-        Stop when the relative change of U between two iterations is at most this (measured).
+        Stop when |U_k - U_{k-1}| <= tol |U_{k-1}| (and, for Goal Set CHOMP, |h| <= 1e-3).
+        Measured: final costs are then 2.6 % (median) above those at 1e-5, and choosing the best
+        goal by them loses 0.2 % in the converged costs.
     learning_rate_decay : float, default=0.5
-        Factor applied to the learning rate whenever U rises (the η_t of paper eq. 2 growing);
-        1.0 gives plain fixed-step CHOMP (measured).
+        Factor applied to the learning rate whenever U rises (the η_t of paper eq. 2 growing):
+        without it runs that overshoot between obstacles oscillate until the budget (21 of 217
+        runs). 1.0 gives plain fixed-step CHOMP.
     include_target : bool, default=True
-        Whether the target bottle is an obstacle of f_obs.
+        Whether the target bottle is an obstacle of f_obs (the hand must not sweep through it).
     collision_check_step : float, default=0.02
         Joint-space step of the densely interpolated final trajectory checked with python-fcl, rad
         (:meth:`CollisionChecker.trajectory_collision_free` default).
@@ -78,7 +92,10 @@ class Chomp(Optimizer):
     Notes
     -----
     Joint limits are kept by clipping every free waypoint to ``[robot.lower, robot.upper]`` after
-    every update (the update's A⁻¹ smoothing keeps clipped trajectories smooth in practice).
+    every update (the update's A⁻¹ smoothing keeps clipped trajectories smooth in practice);
+    Goal Set CHOMP holds a goal joint at its limit through the constraint instead (see
+    :func:`~harness_plugins.optimizers.goalset_chomp.projected_step`). Self-collision is not part
+    of U (DESIGN §5); the final python-fcl verdict does include it.
     """
 
     name = "chomp"
