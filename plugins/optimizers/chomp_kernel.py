@@ -80,6 +80,43 @@ def _box_sdf(R, c, half, b, p0, p1, p2):
 
 
 @njit(cache=True, inline="always")
+def _box_distance(R, c, half, b, p0, p1, p2):
+    """The distance of :func:`_box_sdf` alone (same operations, so the same value)."""
+    x = p0 - c[b, 0]
+    y = p1 - c[b, 1]
+    z = p2 - c[b, 2]
+    q0 = abs(R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z) - half[b, 0]
+    q1 = abs(R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z) - half[b, 1]
+    q2 = abs(R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z) - half[b, 2]
+    o0 = max(q0, 0.0)
+    o1 = max(q1, 0.0)
+    o2 = max(q2, 0.0)
+    dout = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    if dout > 0.0:
+        return dout
+    return max(q0, max(q1, q2))
+
+
+@njit(cache=True, inline="always")
+def _cylinder_distance(R, c, radius, half_height, b, p0, p1, p2):
+    """The distance of :func:`_cylinder_sdf` alone (same operations, so the same value)."""
+    x = p0 - c[b, 0]
+    y = p1 - c[b, 1]
+    z = p2 - c[b, 2]
+    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
+    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
+    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
+    q0 = np.sqrt(l0 * l0 + l1 * l1) - radius[b]
+    q1 = abs(l2) - half_height[b]
+    o0 = max(q0, 0.0)
+    o1 = max(q1, 0.0)
+    dout = np.sqrt(o0 * o0 + o1 * o1)
+    if dout > 0.0:
+        return dout
+    return max(q0, q1)
+
+
+@njit(cache=True, inline="always")
 def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
     """Exact SDF of capped cylinder ``b`` (axis = local z) and its world gradient (d, g0, g1, g2)."""
     x = p0 - c[b, 0]
@@ -204,6 +241,7 @@ def obstacle_cost_and_gradient(
     Rw = np.empty((n, 3, 3))
     box_near = np.empty((n, nb))
     cyl_near = np.empty((n, nc))
+    group_closest = np.empty(n)
     # waypoints where sphere s costs something lie in [first[s], last[s]] (empty: first > last)
     first = np.full(S, T, dtype=np.int64)
     last = np.full(S, -1, dtype=np.int64)
@@ -238,11 +276,16 @@ def obstacle_cost_and_gradient(
                     dg = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
                     if dg <= reach:
                         cyl_near[k, b] = dg
+        for k in range(n):
+            closest = np.inf
+            for b in range(nb):
+                closest = min(closest, box_near[k, b])
+            for b in range(nc):
+                closest = min(closest, cyl_near[k, b])
+            group_closest[k] = closest
         for s in range(S):
+            # G[t, s] is only read where C[t, s] > 0, so it is not cleared
             C[t, s] = 0.0
-            G[t, s, 0] = 0.0
-            G[t, s, 1] = 0.0
-            G[t, s, 2] = 0.0
             j = sphere_joint[s]
             if j < 0:
                 # fixed to the base: it never moves, so its arc-length weight and cost are zero
@@ -256,22 +299,33 @@ def obstacle_cost_and_gradient(
             X[t, s, 0] = p0
             X[t, s, 1] = p1
             X[t, s, 2] = p2
-            best = np.inf
-            gb0 = gb1 = gb2 = 0.0
             # sdf(centre) - ρ_s - r_s > eps: this sphere is out of reach of the primitive
             horizon = eps + sphere_reach[s]
+            if group_closest[j] > horizon:
+                continue
+            # the nearest primitive by distance alone; its gradient only if it is within eps
+            best = np.inf
+            best_b = -1
             for b in range(nb):
                 if box_near[j, b] > horizon:
                     continue
-                d, g0, g1, g2 = _box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
+                d = _box_distance(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
-                    best, gb0, gb1, gb2 = d, g0, g1, g2
+                    best = d
+                    best_b = b
             for b in range(nc):
                 if cyl_near[j, b] > horizon:
                     continue
-                d, g0, g1, g2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
+                d = _cylinder_distance(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
                 if d < best:
-                    best, gb0, gb1, gb2 = d, g0, g1, g2
+                    best = d
+                    best_b = nb + b
+            if best - sphere_radius[s] > eps:
+                continue
+            if best_b < nb:
+                best, gb0, gb1, gb2 = _box_sdf(box_R, box_p, box_half, best_b, p0, p1, p2)
+            else:
+                best, gb0, gb1, gb2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, best_b - nb, p0, p1, p2)
             d = best - sphere_radius[s]
             if d < 0.0:
                 C[t, s] = -d + 0.5 * eps
@@ -313,6 +367,12 @@ def obstacle_cost_and_gradient(
     F = np.empty(3)
     Mj = np.empty((n, 3))   # Σ x × F below joint k
     Pj = np.empty((n, 3))   # Σ F below joint k
+    n_active = 0
+    active_spheres = np.empty(S, dtype=np.int64)
+    for s in range(S):
+        if first[s] <= last[s]:
+            active_spheres[n_active] = s
+            n_active += 1
     for t in range(T):
         for k in range(n):
             grad[t, k] = 0.0
@@ -320,25 +380,34 @@ def obstacle_cost_and_gradient(
                 Mj[k, i] = 0.0
                 Pj[k, i] = 0.0
         active = False
-        for s in range(S):
+        for a_idx in range(n_active):
+            s = active_spheres[a_idx]
             if t < first[s] - 1 or t > last[s] + 1:
                 continue
             c = C[t, s]
+            # w ∇c, zero where c is (d > eps); G is stale there
+            wg0 = wg1 = wg2 = 0.0
+            if c > 0.0:
+                wg0 = W[t, s] * G[t, s, 0]
+                wg1 = W[t, s] * G[t, s, 1]
+                wg2 = W[t, s] * G[t, s, 2]
             f += c * W[t, s]
             if t == 0:
                 # s = 0 and s = 1 both have a(s) = 0
                 c1 = C[1, s]
                 if c == 0.0 and c1 == 0.0:
                     continue
-                for i in range(3):
-                    F[i] = W[0, s] * G[0, s, i] - 0.5 * (c * U[0, s, i] + c1 * U[1, s, i])
+                F[0] = wg0 - 0.5 * (c * U[0, s, 0] + c1 * U[1, s, 0])
+                F[1] = wg1 - 0.5 * (c * U[0, s, 1] + c1 * U[1, s, 1])
+                F[2] = wg2 - 0.5 * (c * U[0, s, 2] + c1 * U[1, s, 2])
             elif t == T - 1:
                 # s = T-2 and s = T-1 both have b(s) = T-1
                 c0 = C[T - 2, s]
                 if c == 0.0 and c0 == 0.0:
                     continue
-                for i in range(3):
-                    F[i] = W[t, s] * G[t, s, i] + 0.5 * (c0 * U[T - 2, s, i] + c * U[t, s, i])
+                F[0] = wg0 + 0.5 * (c0 * U[T - 2, s, 0] + c * U[t, s, 0])
+                F[1] = wg1 + 0.5 * (c0 * U[T - 2, s, 1] + c * U[t, s, 1])
+                F[2] = wg2 + 0.5 * (c0 * U[T - 2, s, 2] + c * U[t, s, 2])
             else:
                 cm = C[t - 1, s]
                 cp = C[t + 1, s]
@@ -346,10 +415,11 @@ def obstacle_cost_and_gradient(
                     continue
                 dcost = 0.5 * (cp - cm)
                 cbar = 0.5 * (cp + cm)
+                wg = (wg0, wg1, wg2)
                 for i in range(3):
                     ubar = 0.5 * (U[t + 1, s, i] + U[t - 1, s, i])
                     wkappa = 0.5 * (U[t + 1, s, i] - U[t - 1, s, i])
-                    F[i] = W[t, s] * G[t, s, i] - dcost * ubar - cbar * wkappa
+                    F[i] = wg[i] - dcost * ubar - cbar * wkappa
             j = sphere_joint[s]
             active = True
             x0, x1, x2 = X[t, s, 0], X[t, s, 1], X[t, s, 2]

@@ -93,16 +93,35 @@ def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_place
 
 
 @njit(cache=True)
-def _solve_psd(M, b):
+def _cholesky_solve_small(M, B):
+    """Solve (M + ridge I) X = B in place of B for small symmetric positive semi-definite M
+    (the ridge of goalset_chomp._solve_psd keeps it finite at singular configurations)."""
     m = M.shape[0]
     tr = 0.0
     for i in range(m):
         tr += M[i, i]
     ridge = 1e-10 * max(tr / m, 1e-12)
-    Mr = M.copy()
+    L = np.zeros((m, m))
     for i in range(m):
-        Mr[i, i] += ridge
-    return np.linalg.solve(Mr, b)
+        for j in range(i + 1):
+            v = M[i, j] + (ridge if i == j else 0.0)
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = np.sqrt(max(v, 1e-300))
+            else:
+                L[i, j] = v / L[j, j]
+    for c in range(B.shape[1]):
+        for i in range(m):
+            v = B[i, c]
+            for k in range(i):
+                v -= L[i, k] * B[k, c]
+            B[i, c] = v / L[i, i]
+        for i in range(m - 1, -1, -1):
+            v = B[i, c]
+            for k in range(i + 1, m):
+                v -= L[k, i] * B[k, c]
+            B[i, c] = v / L[i, i]
 
 
 @njit(cache=True)
@@ -113,29 +132,46 @@ def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
     a_last = a[N - 1]
     active = np.zeros(n, dtype=np.bool_)
     bound = np.zeros(n)
+    Ca = np.zeros((mh + n, n))
     for _ in range(n + 1):
-        na = 0
-        for k in range(n):
-            if active[k]:
-                na += 1
-        rows = mh + na
-        Ca = np.zeros((rows, n))
-        ha = np.empty(rows)
+        rows = mh
         for r in range(mh):
-            ha[r] = h[r]
             for k in range(n):
                 Ca[r, k] = C[r, k]
+        for k in range(n):
+            if active[k]:
+                for kk in range(n):
+                    Ca[rows, kk] = 0.0
+                Ca[rows, k] = 1.0
+                rows += 1
+        # M = C A⁻¹ Cᵀ = a_last C Cᵀ; right-hand sides C A⁻¹ ∇U = C G[-1] and h
+        M = np.empty((rows, rows))
+        rhs = np.empty((rows, 2))
+        for r in range(rows):
+            for q in range(r + 1):
+                v = 0.0
+                for k in range(n):
+                    v += Ca[r, k] * Ca[q, k]
+                M[r, q] = a_last * v
+                M[q, r] = a_last * v
+            v = 0.0
+            for k in range(n):
+                v += Ca[r, k] * G[N - 1, k]
+            rhs[r, 0] = v
+        for r in range(mh):
+            rhs[r, 1] = h[r]
         r = mh
         for k in range(n):
             if active[k]:
-                Ca[r, k] = 1.0
-                ha[r] = goal[k] - bound[k]
+                rhs[r, 1] = goal[k] - bound[k]
                 r += 1
-        M = a_last * (Ca @ Ca.T)
-        mult = _solve_psd(M, Ca @ np.ascontiguousarray(G[N - 1]))
-        corr = _solve_psd(M, ha)
-        vm = Ca.T @ mult
-        vc = Ca.T @ corr
+        _cholesky_solve_small(M, rhs)     # columns: (C A⁻¹ Cᵀ)⁻¹ C A⁻¹ ∇U and (C A⁻¹ Cᵀ)⁻¹ h
+        vm = np.zeros(n)
+        vc = np.zeros(n)
+        for r in range(rows):
+            for k in range(n):
+                vm[k] += Ca[r, k] * rhs[r, 0]
+                vc[k] += Ca[r, k] * rhs[r, 1]
         for i in range(N):
             for k in range(n):
                 delta[i, k] = -rate * (G[i, k] - a[i] * vm[k]) - a[i] * vc[k]
