@@ -16,13 +16,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
 
 from harness.api import Problem
 from harness.suite import SplitSpec
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
 from harness.world.situations import sample_situations
-from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
 
 VARIANTS = {
     "defaults": {},

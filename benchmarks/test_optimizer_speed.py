@@ -28,16 +28,21 @@ import time
 
 import numpy as np
 import pytest
+from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
+from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
+from harness_plugins.optimizers.covariant_numba import (
+    grasp_arguments,
+    metric_arguments,
+    one_iteration,
+    scratch,
+)
+from harness_plugins.optimizers.goalset_chomp import GoalConstraint, GoalSetChomp, projected_step
+from harness_plugins.optimizers.trajectory import smoothness_metric, straight_line
 
 from harness.api import Problem
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
 from harness.world.scene import Box, Cylinder, Scene
-from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
-from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
-from harness_plugins.optimizers.covariant_numba import grasp_arguments, metric_arguments, one_iteration, scratch
-from harness_plugins.optimizers.goalset_chomp import GoalConstraint, GoalSetChomp, projected_step
-from harness_plugins.optimizers.trajectory import smoothness_metric, straight_line
 
 RESULTS: dict[str, float] = {}
 
@@ -63,8 +68,8 @@ def setup(request):
     worst = int(np.argmax([field(x)[0] for x in lines]))
     optimizer.solve(problems[0])  # warm: numba cache loaded, collision checker built
     request.config.pluginmanager.register(_Summary(), "optimizer-speed-summary")
-    return dict(robot=robot, scene=scene, region=goal_set.region, problems=problems, xi=lines[worst],
-                optimizer=optimizer, field=field)
+    return {"robot": robot, "scene": scene, "region": goal_set.region, "problems": problems,
+            "xi": lines[worst], "optimizer": optimizer, "field": field}
 
 
 def _params(optimizer):
@@ -192,7 +197,7 @@ class _Summary:
 def _summary(tr):
     if "fast" not in RESULTS:
         return
-    ms = lambda s: f"{1e3 * s:.2f} ms"  # noqa: E731
+    ms = lambda s: f"{1e3 * s:.2f} ms"
     lines = ["", "optimizer speed summary (medians)"]
     if "reference" in RESULTS:
         lines.append(f"  iteration: reference {ms(RESULTS['reference'])}, fast {1e6 * RESULTS['fast']:.1f} us, "

@@ -14,16 +14,20 @@ import functools
 import time
 
 import numpy as np
-
-from harness import hookimpl
-from harness.api import Optimizer, OptimizerResult, Problem
 from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
 from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
 from harness_plugins.optimizers.covariant import DescentResult, Step, chomp_step, covariant_descent
 from harness_plugins.optimizers.covariant_numba import fused_descent
 from harness_plugins.optimizers.trajectory import (
-    SmoothnessMetric, attach_endpoints, resample, smoothness_metric, straight_line,
+    SmoothnessMetric,
+    attach_endpoints,
+    resample,
+    smoothness_metric,
+    straight_line,
 )
+
+from harness import hookimpl
+from harness.api import Optimizer, OptimizerResult, Problem
 
 BACKENDS = {"numba": FastObstacleCost, "reference": ReferenceObstacleCost}
 
@@ -160,15 +164,15 @@ class Chomp(Optimizer):
         """Run the covariant descent from ``xi0`` (no collision check, no timing)."""
         metric = smoothness_metric(self.n_waypoints, self._free_goal)
         field = self.obstacle_field(problem) if field is None else field
-        params = dict(
-            learning_rate=self.learning_rate,
-            learning_rate_decay=self.learning_rate_decay,
-            smoothness_cost_weight=self.smoothness_cost_weight,
-            obstacle_cost_weight=self.obstacle_cost_weight,
-            max_iterations=self.max_iterations,
-            convergence_tolerance=self.convergence_tolerance,
-            joint_update_limit=self.joint_update_limit,
-        )
+        params = {
+            "learning_rate": self.learning_rate,
+            "learning_rate_decay": self.learning_rate_decay,
+            "smoothness_cost_weight": self.smoothness_cost_weight,
+            "obstacle_cost_weight": self.obstacle_cost_weight,
+            "max_iterations": self.max_iterations,
+            "convergence_tolerance": self.convergence_tolerance,
+            "joint_update_limit": self.joint_update_limit,
+        }
         if self.fused and isinstance(field, FastObstacleCost) and self._fused_ok(problem):
             region = problem.region if self._free_goal else None
             run = fused_descent(field, xi0, metric, robot=problem.robot, region=region, **params)
@@ -209,7 +213,7 @@ class Chomp(Optimizer):
                 goal=traj[-1].copy(), collision_free=collision_free, message=run.message,
                 cost_history=run.cost_history,
             )
-        except Exception as exc:  # a failed run is a recorded outcome, not a crashed suite
+        except Exception as exc:  # noqa: BLE001 - a failed run is a recorded outcome, not a crashed suite
             n = len(problem.start)
             traj = xi0 if xi0 is not None else np.empty((0, n))
             return OptimizerResult(

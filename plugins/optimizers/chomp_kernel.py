@@ -28,9 +28,8 @@ pays the compile time.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
 from harness_plugins.optimizers.arc_length import TANGENT_EPS
+from numba import njit
 
 
 @njit(cache=True, inline="always")
@@ -486,7 +485,7 @@ class FastObstacleCost:
             raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
         self.collision_clearance = float(collision_clearance)
         arr = scene.arrays(include_target)
-        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)
         self.args = (
             np.ascontiguousarray(chain.parent, dtype=np.int64), f64(chain.placement), f64(chain.axis),
             np.ascontiguousarray(chain.sphere_joint, dtype=np.int64), f64(chain.sphere_offset),

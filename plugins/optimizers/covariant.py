@@ -10,11 +10,10 @@ Fig. 1 (:mod:`harness_plugins.optimizers.point_robot`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
-
 from harness_plugins.optimizers.trajectory import SmoothnessMetric
 
 Field = Callable[[np.ndarray], tuple[float, np.ndarray]]

@@ -18,9 +18,8 @@ Tests compare this loop with the Python one (trajectories to 1e-8 relative).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
 from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, obstacle_cost_and_gradient
+from numba import njit
 
 CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
 # |h| the loop must reach before it may declare convergence (Goal Set CHOMP's final projection
@@ -282,7 +281,7 @@ def one_iteration(xi, kernel, lam, w, rate, joint_update_limit, lower, upper, ch
     """Cost, gradient and one update of ``xi`` in place (what :func:`descend` does per iteration,
     ``work_arrays`` from :func:`scratch`); returns U before the update. For benchmarks and tests."""
     work, g_obs, grad, G, delta, h, C = work_arrays
-    U, f_prior, f_obs = _evaluate(xi, kernel, lam, w, g_obs, work)
+    U = _evaluate(xi, kernel, lam, w, g_obs, work)[0]
     if free_goal:
         _goal_residual(xi, kernel, grasp, h, C)
     _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,

@@ -20,14 +20,14 @@ correction is spread over the trajectory as the A-smallest deformation that move
 from __future__ import annotations
 
 import numpy as np
-
-from harness import hookimpl
-from harness.api import Problem
 from harness_plugins.optimizers.chomp import Chomp
-from harness.world.goalset import GraspRegion
 from harness_plugins.optimizers.covariant import DescentResult, Step
 from harness_plugins.optimizers.covariant_numba import FEASIBLE_TOL, grasp_matches
 from harness_plugins.optimizers.trajectory import SmoothnessMetric
+
+from harness import hookimpl
+from harness.api import Problem
+from harness.world.goalset import GraspRegion
 
 # |h| the final projection aims at, and the one every result must satisfy
 PROJECTION_TOL = 1e-7

@@ -12,9 +12,9 @@ weighted potential.
 from __future__ import annotations
 
 import numpy as np
+from harness_plugins.optimizers.arc_length import arc_length_cost_and_forces
 
 from harness.world.potential import obstacle_potential, obstacle_potential_grad
-from harness_plugins.optimizers.arc_length import arc_length_cost_and_forces
 
 
 class PointRobotField:

@@ -2,12 +2,6 @@
 
 import numpy as np
 import pytest
-from sklearn.base import clone
-
-from harness.api import Optimizer, OptimizerResult, Problem
-from harness.world.collision import CollisionChecker
-from harness.world.goalset import build_goal_set
-from harness.world.scene import Box, Cylinder, Scene
 from harness_plugins.optimizers import chomp as chomp_module
 from harness_plugins.optimizers import goalset_chomp as goalset_module
 from harness_plugins.optimizers.chomp import Chomp
@@ -15,6 +9,12 @@ from harness_plugins.optimizers.covariant import chomp_step, covariant_descent
 from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
 from harness_plugins.optimizers.point_robot import PointRobotField
 from harness_plugins.optimizers.trajectory import smoothness_metric, straight_line, via_point
+from sklearn.base import clone
+
+from harness.api import Optimizer, OptimizerResult, Problem
+from harness.world.collision import CollisionChecker
+from harness.world.goalset import build_goal_set
+from harness.world.scene import Box, Cylinder, Scene
 
 TABLE = Box((0.8, 1.2, 0.2), (0.75, 0.0, 0.1))
 

@@ -3,15 +3,20 @@ the Python one (paper eq. 2; DESIGN §5)."""
 
 import numpy as np
 import pytest
-
-from harness.api import Problem
-from harness.world.goalset import grasp_region_for
 from harness_plugins.optimizers.chomp import Chomp
 from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
 from harness_plugins.optimizers.covariant import chomp_step, covariant_descent
 from harness_plugins.optimizers.covariant_numba import grasp_matches
-from harness_plugins.optimizers.goalset_chomp import GoalConstraint, GoalSetChomp, project_goal, projected_step
+from harness_plugins.optimizers.goalset_chomp import (
+    GoalConstraint,
+    GoalSetChomp,
+    project_goal,
+    projected_step,
+)
 from harness_plugins.optimizers.trajectory import smoothness_metric, straight_line
+
+from harness.api import Problem
+from harness.world.goalset import grasp_region_for
 
 
 @pytest.fixture(scope="module")
@@ -115,8 +120,8 @@ def test_learning_rate_decays_when_the_cost_rises():
     def no_obstacles(xi):
         return 0.0, np.zeros_like(xi)
 
-    kw = dict(smoothness_cost_weight=1.0, obstacle_cost_weight=1.0, max_iterations=100,
-              convergence_tolerance=1e-9, joint_update_limit=None)
+    kw = {"smoothness_cost_weight": 1.0, "obstacle_cost_weight": 1.0, "max_iterations": 100,
+          "convergence_tolerance": 1e-9, "joint_update_limit": None}
     fixed = covariant_descent(xi0, no_obstacles, metric, chomp_step, learning_rate=2.5, learning_rate_decay=1.0, **kw)
     decayed = covariant_descent(xi0, no_obstacles, metric, chomp_step, learning_rate=2.5, learning_rate_decay=0.5, **kw)
     assert fixed.status == "max_iterations" and fixed.cost > 1e6 * fixed.cost_history[0]
@@ -143,7 +148,12 @@ def test_nan_mid_run_is_diverged():
 
 
 def test_one_compiled_iteration_is_one_python_iteration(panda, clutter, region, grasp_goal):
-    from harness_plugins.optimizers.covariant_numba import grasp_arguments, metric_arguments, one_iteration, scratch
+    from harness_plugins.optimizers.covariant_numba import (
+        grasp_arguments,
+        metric_arguments,
+        one_iteration,
+        scratch,
+    )
 
     opt = GoalSetChomp()
     field = FastObstacleCost(panda, clutter, opt.collision_clearance)

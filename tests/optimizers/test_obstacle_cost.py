@@ -3,19 +3,19 @@ kernel against the reference (DESIGN §5, §8: fast paths match the reference to
 
 import numpy as np
 import pytest
-
-from harness.world.scene import Box, Scene
 from harness_plugins.optimizers.arc_length import arc_length_cost_and_forces
 from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
 from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
 from harness_plugins.optimizers.point_robot import PointRobotField
+
+from harness.world.scene import Box, Scene
 
 EPS = 0.1
 
 
 def _pieces(reference, xi):
     """How many (waypoint, sphere) pairs lie inside an obstacle and inside the clearance band."""
-    X, _, c, _ = reference.sphere_terms(xi)
+    X = reference.sphere_terms(xi)[0]
     d = np.stack([reference.scene.signed_distance(x) for x in X]) - reference.robot.sphere_radius
     return int(np.sum(d < 0)), int(np.sum((d >= 0) & (d <= EPS)))
 

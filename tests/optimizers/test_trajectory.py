@@ -2,9 +2,12 @@
 
 import numpy as np
 import pytest
-
 from harness_plugins.optimizers.trajectory import (
-    attach_endpoints, resample, smoothness_metric, straight_line, via_point,
+    attach_endpoints,
+    resample,
+    smoothness_metric,
+    straight_line,
+    via_point,
 )
 
 
