@@ -15,6 +15,7 @@ Run with ``python -m pytest benchmarks/test_experience_throughput.py -s``.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import tempfile
@@ -45,14 +46,14 @@ class PeakMemory:
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
     def _total(self) -> tuple[int, int]:
+        import psutil
+
         rss = pss = 0
         for proc in [self._me, *self._me.children(recursive=True)]:
-            try:
+            with contextlib.suppress(psutil.Error):  # a worker exiting while sampled
                 info = proc.memory_full_info()
-            except Exception:  # noqa: BLE001 - a worker exiting while sampled
-                continue
-            rss += info.rss
-            pss += getattr(info, "pss", info.rss)
+                rss += info.rss
+                pss += getattr(info, "pss", info.rss)
         return rss, pss
 
     def _sample(self) -> None:
@@ -81,11 +82,9 @@ def _cpu_children() -> float:
 
     total = 0.0
     for child in psutil.Process().children(recursive=True):
-        try:
+        with contextlib.suppress(psutil.Error):
             t = child.cpu_times()
             total += t.user + t.system
-        except Exception:  # noqa: BLE001
-            pass
     return total
 
 
@@ -161,11 +160,11 @@ def test_experience_throughput(benchmark, specs, kind, workers):
     summary = summaries[-1]
     assert summary.optimizer_runs == len(specs)
     n = summary.optimizer_runs
-    RESULTS[name] = dict(
-        runs_per_s=n / summary.wall_s, wall_s=summary.wall_s, startup_s=startup,
-        peak_rss_mib=mem.peak_rss / 2**20, peak_pss_mib=mem.peak_pss / 2**20, failures=summary.failures,
-        driver_cpu_ms_per_run=1e3 * cpu["driver"] / n, worker_cpu_ms_per_run=1e3 * cpu["workers"] / n,
-        driver_maxrss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        load_average_1min=os.getloadavg()[0],
-    )
+    RESULTS[name] = {
+        "runs_per_s": n / summary.wall_s, "wall_s": summary.wall_s, "startup_s": startup,
+        "peak_rss_mib": mem.peak_rss / 2**20, "peak_pss_mib": mem.peak_pss / 2**20, "failures": summary.failures,
+        "driver_cpu_ms_per_run": 1e3 * cpu["driver"] / n, "worker_cpu_ms_per_run": 1e3 * cpu["workers"] / n,
+        "driver_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "load_average_1min": os.getloadavg()[0],
+    }
     benchmark.extra_info.update(RESULTS[name])

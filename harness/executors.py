@@ -37,8 +37,12 @@ import time
 import traceback
 import uuid
 from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 log = logging.getLogger("harness.executors")
 
@@ -83,7 +87,7 @@ def single_thread_environment() -> None:
 def _call(fn: Callable[[Any], Any], item: Any) -> Any:
     try:
         return fn(item)
-    except Exception:
+    except Exception:  # noqa: BLE001 - any failure of an item is that item's result
         return RunFailure("error", traceback.format_exc())
 
 
@@ -105,7 +109,7 @@ class Executor:
     def close(self) -> None:
         pass
 
-    def __enter__(self) -> "Executor":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -199,7 +203,7 @@ def warm_up(fn: Callable[[Any], Any], item: Any, done: set) -> None:
     done.add(name)
     try:
         hook(item)
-    except Exception:  # noqa: BLE001
+    except Exception:
         log.debug("warm-up of %s failed", name, exc_info=True)
 
 
@@ -221,7 +225,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
             # unpickling imports fn's module: part of the warm-up, not of the run's time
             task_id, fn, item = pickle.loads(payload)
             warm_up(fn, item, warmed)
-        except Exception:
+        except Exception:  # noqa: BLE001 - reported as the item's error
             result: Any = RunFailure("error", "cannot unpickle the task in the worker:\n" + traceback.format_exc())
         else:
             try:
@@ -231,7 +235,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
             result = _call(fn, item)
         try:
             out = pickle.dumps(("result", task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
-        except Exception:
+        except Exception:  # noqa: BLE001 - reported as the item's error
             out = pickle.dumps(("result", task_id,
                                 RunFailure("error", "cannot pickle the result:\n" + traceback.format_exc())))
         try:

@@ -300,7 +300,7 @@ def execute_run(spec: RunSpec) -> RunOutcome:
         finally:
             np.random.set_state(np_state)
             random.setstate(py_state)
-    except Exception:
+    except Exception:  # noqa: BLE001 - a failing run is a row with status "error", never a crash
         return RunOutcome(spec.key, _row(spec, status="error", wall_s=time.perf_counter() - t0,
                                          error=traceback.format_exc()[-MAX_ERROR_CHARS:]), None)
     return _outcome(spec, result, robot, region, t0)
@@ -329,7 +329,7 @@ def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
         status = str(result.status)
         if status not in STATUSES:
             raise ValueError(f"the optimizer returned the unknown status {status!r}; known: {', '.join(STATUSES)}")
-    except Exception:
+    except Exception:  # noqa: BLE001 - a malformed result is that run's error
         return RunOutcome(spec.key, _row(spec, status="error", wall_s=time.perf_counter() - t0,
                                          error=traceback.format_exc()[-MAX_ERROR_CHARS:]), None)
     if not (math.isfinite(cost) and np.isfinite(traj).all()):

@@ -10,15 +10,18 @@ from __future__ import annotations
 import sys
 import time
 from collections import Counter
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from harness.api import FAILED_STATUSES
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 
 def _fmt_eta(seconds: float | None) -> str:
     if seconds is None:
         return "?"
-    seconds = int(round(seconds))
+    seconds = round(seconds)
     if seconds >= 3600:
         return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m"
     if seconds >= 60:
@@ -114,7 +117,7 @@ class ExperienceProgress:
                 self._last_line = now
                 print(self.line(), file=self.stream, flush=True)
 
-    def __enter__(self) -> "ExperienceProgress":
+    def __enter__(self) -> Self:
         self._t0 = self._last_line = time.monotonic()
         if self.mode == "bar":
             from rich.console import Console

@@ -32,11 +32,14 @@ import time
 import uuid
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from harness.errors import HarnessError
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 log = logging.getLogger("harness.store")
 
@@ -185,7 +188,7 @@ class Store:
 
     # -- opening -----------------------------------------------------------------------------
     @classmethod
-    def open(cls, directory: str | Path) -> "Store":
+    def open(cls, directory: str | Path) -> Store:
         """Open (creating if needed) the store in ``directory``; a corrupt database is set aside."""
         directory = Path(directory).expanduser()
         try:
@@ -257,7 +260,7 @@ class Store:
         except sqlite3.Error:
             pass
 
-    def __enter__(self) -> "Store":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:

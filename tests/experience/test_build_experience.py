@@ -8,7 +8,6 @@ import random
 
 import numpy as np
 import pandas as pd
-import pytest
 import workload
 
 from harness.executors import make_executor

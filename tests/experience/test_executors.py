@@ -54,7 +54,7 @@ def test_an_exception_in_the_task_is_an_error_value(fake_site):
 
     for kind in ("serial", "process"):
         with make_executor(kind, workers=1) as ex:
-            [(item, result)] = list(ex.run(fakes.raising_task, [7], timeout_s=60))
+            [(_, result)] = list(ex.run(fakes.raising_task, [7], timeout_s=60))
         assert isinstance(result, RunFailure) and result.status == "error"
         assert "KeyError" in result.message and "task 7 raised" in result.message
 

@@ -13,9 +13,9 @@ import yaml
 from harness import experience
 from harness.experience import run_key
 
-BASE = dict(situation_key="ab" * 32, goal_q=[0.1, -0.2, 0.3], yaw_index=2, optimizer="goalset_chomp",
-            optimizer_version="3", params={"n_waypoints": 64, "step": 0.1, "weights": {"a": 1.0, "b": 2}},
-            init=None)
+BASE = {"situation_key": "ab" * 32, "goal_q": [0.1, -0.2, 0.3], "yaw_index": 2, "optimizer": "goalset_chomp",
+        "optimizer_version": "3", "params": {"n_waypoints": 64, "step": 0.1, "weights": {"a": 1.0, "b": 2}},
+        "init": None}
 
 
 def key(**changes):
@@ -44,10 +44,10 @@ def test_key_ignores_key_order_float_noise_and_container_types():
 
 
 @pytest.mark.parametrize("change", [
-    dict(situation_key="cd" * 32), dict(goal_q=[0.1, -0.2, 0.31]), dict(yaw_index=3), dict(optimizer="chomp"),
-    dict(optimizer_version="4"), dict(params={**BASE["params"], "step": 0.2}),
-    dict(params={**BASE["params"], "extra": True}), dict(params={**BASE["params"], "n_waypoints": 65}),
-    dict(init=np.zeros((4, 3))), dict(grasp_height=0.05),
+    {"situation_key": "cd" * 32}, {"goal_q": [0.1, -0.2, 0.31]}, {"yaw_index": 3}, {"optimizer": "chomp"},
+    {"optimizer_version": "4"}, {"params": {**BASE["params"], "step": 0.2}},
+    {"params": {**BASE["params"], "extra": True}}, {"params": {**BASE["params"], "n_waypoints": 65}},
+    {"init": np.zeros((4, 3))}, {"grasp_height": 0.05},
 ])
 def test_any_parameter_or_version_change_changes_the_key(change):
     assert key(**change) != key()

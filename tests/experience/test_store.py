@@ -9,7 +9,14 @@ import sqlite3
 import numpy as np
 import pytest
 
-from harness.store import RUN_COLUMNS, STORE_SCHEMA, Store, StoreError, default_cache_dir, trajectory_npz_bytes
+from harness.store import (
+    RUN_COLUMNS,
+    STORE_SCHEMA,
+    Store,
+    StoreError,
+    default_cache_dir,
+    trajectory_npz_bytes,
+)
 
 
 def make_row(key: str, status: str = "converged", cost: float = 1.5) -> dict:

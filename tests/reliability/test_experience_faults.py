@@ -68,7 +68,7 @@ def _verify_store(cache: Path, expected_keys: set[str]) -> None:
 
 def _children(pid: int) -> list[int]:
     try:
-        out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+        out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True, check=False).stdout
     except FileNotFoundError:
         return []
     return [int(x) for x in out.split()]

@@ -14,7 +14,7 @@ import pytest
 from harness.store import STORE_SCHEMA, Store, StoreError, trajectory_npz_bytes
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experience"))
-from test_store import key, make_row  # noqa: E402
+from test_store import key, make_row
 
 
 @pytest.fixture
@@ -48,7 +48,7 @@ def test_altered_artifact_with_valid_format_is_detected(stored):
 
 
 def test_row_checksum_mismatch_is_detected(stored):
-    store, path = stored
+    store, _ = stored
     store._db.execute("UPDATE runs SET checksum = ? WHERE run_key = ?", ("0" * 64, key(1)))
     assert store.get(key(1)) is None and len(store) == 0
 
@@ -78,9 +78,8 @@ def test_pickled_artifact_is_never_loaded(tmp_path):
     with Store.open(tmp_path / "cache") as store:
         store.put(make_row(key(1)), np.ones((4, 7)))
         path = store.directory / store.get(key(1))["artifact"]
-        with zipfile.ZipFile(path, "w") as zf:
-            with zf.open("trajectory.npy", "w") as f:
-                np.lib.format.write_array(f, np.array([Payload()], dtype=object), allow_pickle=True)
+        with zipfile.ZipFile(path, "w") as zf, zf.open("trajectory.npy", "w") as f:
+            np.lib.format.write_array(f, np.array([Payload()], dtype=object), allow_pickle=True)
         store._db.execute("UPDATE runs SET checksum = ? WHERE run_key = ?",
                           (hashlib.sha256(path.read_bytes()).hexdigest(), key(1)))
         assert store.get(key(1)) is None
