@@ -250,6 +250,7 @@ class _Task:
     item: Any
     payload: bytes = b""
     attempts: int = 0
+    submitted: float = 0.0
 
 
 class _Worker:
@@ -539,6 +540,7 @@ class DaskExecutor(Executor):
             ) from exc
         self.cluster = None
         self.scheduler = scheduler
+        self._last_restart = -math.inf
         try:
             if scheduler:
                 self.client = Client(scheduler, timeout="30s")
@@ -568,6 +570,7 @@ class DaskExecutor(Executor):
 
         def submit(task: _Task) -> None:
             task.attempts += 1
+            task.submitted = time.monotonic()
             fut = self.client.submit(_dask_task, fn, task.item, timeout, pure=False,
                                      key=f"harness-run-{uuid.uuid4().hex}")
             tasks[fut] = task
@@ -593,6 +596,12 @@ class DaskExecutor(Executor):
                     exc = fut.exception()
                     fut.release()
                     if isinstance(exc, KilledWorker):
+                        if task.submitted < self._last_restart:
+                            # the worker may have been one we restarted after a timeout: not
+                            # this item's fault, so the attempt is not charged
+                            task.attempts -= 1
+                            submit(task)
+                            continue
                         if task.attempts <= retries:
                             log.warning("a dask worker died while running an item (attempt %d of %d); retrying",
                                         task.attempts, retries + 1)
@@ -624,6 +633,7 @@ class DaskExecutor(Executor):
             self.client.restart_workers(workers, raise_for_error=False)
         except Exception as exc:  # noqa: BLE001 - the run's outcome is already decided
             log.warning("could not restart dask worker %s after a timeout: %s", workers, exc)
+        self._last_restart = time.monotonic()
 
     def close(self) -> None:
         try:
