@@ -144,11 +144,15 @@ def test_goalset_chomp_descent(benchmark, setup):
         p = next(problems)
         t0 = time.perf_counter()
         r = opt.descend(p, opt.initial_trajectory(p))
-        evaluations.append((time.perf_counter() - t0, r.iterations + 2))  # + the final and the projected goal's
+        evaluations.append((r.iterations, time.perf_counter() - t0))
 
     benchmark.pedantic(run, rounds=6 * len(setup["problems"]), iterations=1)
     RESULTS["descent"] = benchmark.stats.stats.median
-    RESULTS["per_iteration_in_runs"] = float(np.median([t / k for t, k in evaluations]))
+    # wall time = fixed + iterations x per-iteration (the fixed part: initial trajectory, the
+    # first evaluation, the region check, the final goal projection and re-evaluation)
+    its, walls = np.array(evaluations, dtype=float).T
+    slope, intercept = np.polyfit(its, walls, 1)
+    RESULTS["per_iteration_in_runs"], RESULTS["fixed_per_run"] = float(slope), float(intercept)
 
 
 _COLD = """
@@ -209,8 +213,9 @@ def _summary(tr):
                      f"iterations median {RESULTS['run_iterations_median']:.0f}, max {RESULTS['run_iterations_max']:.0f}; "
                      f"converged {RESULTS['run_converged']:.0%}, collision free {RESULTS['run_collision_free']:.0%}")
     if "descent" in RESULTS:
-        lines.append(f"  optimisation alone (no collision check): {ms(RESULTS['descent'])}; "
-                     f"{1e6 * RESULTS['per_iteration_in_runs']:.1f} us per iteration inside runs")
+        lines.append(f"  optimisation alone (no collision check): {ms(RESULTS['descent'])} = "
+                     f"{ms(RESULTS['fixed_per_run'])} fixed + {1e6 * RESULTS['per_iteration_in_runs']:.1f} us "
+                     f"per iteration (least squares over the runs)")
     if "cold_first_call" in RESULTS:
         lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
                      f"from the cache {RESULTS['warm_first_call']:.2f} s")

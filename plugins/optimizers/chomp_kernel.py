@@ -27,6 +27,8 @@ pays the compile time.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from harness_plugins.optimizers.arc_length import TANGENT_EPS
 from numba import njit
@@ -305,8 +307,16 @@ def obstacle_cost_and_gradient(
             # the nearest primitive by distance alone; its gradient only if it is within eps
             best = np.inf
             best_b = -1
+            reach = sphere_radius[s] + eps
             for b in range(nb):
                 if box_near[j, b] > horizon:
+                    continue
+                # and the primitive's bounding sphere, tighter than the group bound for small ones
+                dx = p0 - box_p[b, 0]
+                dy = p1 - box_p[b, 1]
+                dz = p2 - box_p[b, 2]
+                lim = box_bound[b] + reach
+                if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
                 d = _box_distance(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
@@ -314,6 +324,12 @@ def obstacle_cost_and_gradient(
                     best_b = b
             for b in range(nc):
                 if cyl_near[j, b] > horizon:
+                    continue
+                dx = p0 - cyl_p[b, 0]
+                dy = p1 - cyl_p[b, 1]
+                dz = p2 - cyl_p[b, 2]
+                lim = cyl_bound[b] + reach
+                if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
                 d = _cylinder_distance(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
                 if d < best:
@@ -466,6 +482,38 @@ def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return center, radius, reach
 
 
+@functools.lru_cache(maxsize=32)
+def kernel_arguments(robot, scene, collision_clearance: float, include_target: bool) -> tuple:
+    """The arguments of :func:`obstacle_cost_and_gradient` after ``xi`` for one robot and scene.
+
+    Cached: a situation's goals share them, and building them (sphere groups, bounds) costs more
+    than a few kernel calls. The arrays are read-only.
+    """
+    chain = robot.chain
+    if np.any(chain.parent >= np.arange(len(chain.parent))):
+        raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
+    arr = scene.arrays(include_target)
+
+    def f64(a):
+        out = np.array(a, dtype=np.float64, order="C")
+        out.setflags(write=False)
+        return out
+
+    def i64(a):
+        out = np.array(a, dtype=np.int64, order="C")
+        out.setflags(write=False)
+        return out
+
+    return (
+        i64(chain.parent), f64(chain.placement), f64(chain.axis), i64(chain.sphere_joint),
+        f64(chain.sphere_offset), f64(chain.sphere_radius), *map(f64, sphere_groups(chain)),
+        f64(arr.box_rotation), f64(arr.box_position), f64(arr.box_half), f64(np.linalg.norm(arr.box_half, axis=1)),
+        f64(arr.cyl_rotation), f64(arr.cyl_position), f64(arr.cyl_radius), f64(arr.cyl_half_height),
+        f64(np.hypot(arr.cyl_radius, arr.cyl_half_height)),
+        float(collision_clearance),
+    )
+
+
 class FastObstacleCost:
     """The kernel bound to one robot and scene: ``field(xi) -> (f_obs, grad)`` like the reference.
 
@@ -480,25 +528,10 @@ class FastObstacleCost:
     """
 
     def __init__(self, robot, scene, collision_clearance: float, include_target: bool = True):
-        chain = robot.chain
-        if np.any(chain.parent >= np.arange(len(chain.parent))):
-            raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
         self.collision_clearance = float(collision_clearance)
-        arr = scene.arrays(include_target)
-        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)
-        self.args = (
-            np.ascontiguousarray(chain.parent, dtype=np.int64), f64(chain.placement), f64(chain.axis),
-            np.ascontiguousarray(chain.sphere_joint, dtype=np.int64), f64(chain.sphere_offset),
-            f64(chain.sphere_radius), *map(f64, sphere_groups(chain)),
-            f64(arr.box_rotation), f64(arr.box_position), f64(arr.box_half),
-            f64(np.linalg.norm(arr.box_half, axis=1)),
-            f64(arr.cyl_rotation), f64(arr.cyl_position), f64(arr.cyl_radius), f64(arr.cyl_half_height),
-            f64(np.hypot(arr.cyl_radius, arr.cyl_half_height)),
-            self.collision_clearance,
-        )
+        self.args = kernel_arguments(robot, scene, self.collision_clearance, include_target)
         """The kernel's arguments after ``xi`` (chain, sphere groups, scene, eps), for fused callers."""
-
-        self._n_spheres = len(chain.sphere_radius)
+        self._n_spheres = len(robot.chain.sphere_radius)
         self._work: dict[int, tuple[np.ndarray, ...]] = {}
 
     def __call__(self, xi: np.ndarray) -> tuple[float, np.ndarray]:

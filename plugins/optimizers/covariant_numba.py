@@ -17,8 +17,11 @@ Tests compare this loop with the Python one (trajectories to 1e-8 relative).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, obstacle_cost_and_gradient
+from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
 
 CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
@@ -42,14 +45,21 @@ def tridiagonal_cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def _cholesky_solve(l, m, b, out):
-    """out = A⁻¹ b for A = L Lᵀ with L bidiagonal (diag l, subdiag m); b, out (N, n)."""
+    """out = A⁻¹ b for A = L Lᵀ with L bidiagonal (diag l, subdiag m); b, out (N, n).
+
+    Substitution runs along the rows with the n columns innermost: the columns' recurrences are
+    independent, so they overlap in the pipeline instead of waiting on each other's divisions.
+    """
     N, n = b.shape
     for j in range(n):
         out[0, j] = b[0, j] / l[0]
-        for i in range(1, N):
+    for i in range(1, N):
+        for j in range(n):
             out[i, j] = (b[i, j] - m[i] * out[i - 1, j]) / l[i]
+    for j in range(n):
         out[N - 1, j] = out[N - 1, j] / l[N - 1]
-        for i in range(N - 2, -1, -1):
+    for i in range(N - 2, -1, -1):
+        for j in range(n):
             out[i, j] = (out[i, j] - m[i + 1] * out[i + 1, j]) / l[i]
 
 
@@ -221,13 +231,13 @@ def _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, c
     """One covariant step of ``xi`` in place: Δ = -rate A⁻¹∇U (or the projected step), capped, clipped."""
     T, n = xi.shape
     N = grad.shape[0]
-    dt = 1.0 / (T - 1)
+    inv_dt = float(T - 1)
     for i in range(N):
         t = i + 1
         for k in range(n):
-            gp = (xi[t, k] - xi[t - 1, k]) / dt
+            gp = (xi[t, k] - xi[t - 1, k]) * inv_dt
             if t < T - 1:
-                gp -= (xi[t + 1, k] - xi[t, k]) / dt
+                gp -= (xi[t + 1, k] - xi[t, k]) * inv_dt
             grad[i, k] = lam * gp + w * g_obs[t, k]
     _cholesky_solve(chol_l, chol_m, grad, G)
     if free_goal:
@@ -353,6 +363,12 @@ def grasp_arguments(robot, region) -> tuple:
 
 def metric_arguments(metric) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cholesky factor (l, m) of A and the last column of A⁻¹, for :func:`descend`."""
+    return _metric_arguments(metric.n_waypoints, metric.free_goal)
+
+
+@functools.lru_cache(maxsize=16)
+def _metric_arguments(n_waypoints: int, free_goal: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    metric = smoothness_metric(n_waypoints, free_goal)
     chol_l, chol_m = tridiagonal_cholesky(np.asarray(metric.A))
     return chol_l, chol_m, np.ascontiguousarray(metric.A_inv[:, -1])
 
