@@ -30,7 +30,7 @@ RESULTS: dict[str, dict] = {}
 
 
 class PeakMemory:
-    """Peak memory of this process and all its descendants, sampled every 100 ms.
+    """Peak memory of this process and all its descendants, sampled every 0.5 s (reading PSS costs).
 
     ``peak_rss`` sums resident sets, counting shared pages (libraries, numba's LLVM) once per
     process; ``peak_pss`` (Linux) splits each shared page between the processes that map it,
@@ -57,7 +57,7 @@ class PeakMemory:
         return rss, pss
 
     def _sample(self) -> None:
-        while not self._stop.wait(0.1):
+        while not self._stop.wait(0.5):
             rss, pss = self._total()
             self.peak_rss, self.peak_pss = max(self.peak_rss, rss), max(self.peak_pss, pss)
 

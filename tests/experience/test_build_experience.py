@@ -142,3 +142,14 @@ def test_progress_is_plain_lines_without_a_terminal_and_a_bar_on_one(fake_plugin
             assert "cache hits 2" in text and "runs/s" in text
         else:
             assert "\r" not in text and "\x1b[" not in text  # no redrawing without a terminal
+
+
+def test_nothing_to_compute_starts_no_worker(fake_plugins, tmp_path):
+    specs = workload.specs(fake_plugins.plugins, n_situations=1, n_goals=3)
+    _build(specs, tmp_path)
+    with Store.open(tmp_path) as store, make_executor("process", workers=2) as ex:
+        table, summary = build_experience(specs, store, ex, progress=False)
+        assert summary.cached_runs == 3 and not ex._pool  # all cached: no process was spawned
+        empty, nothing = build_experience([], store, ex, progress=False)
+        assert list(empty.columns) == list(RUN_COLUMNS) and empty.empty
+        assert (nothing.optimizer_runs, nothing.cached_runs) == (0, 0) and not ex._pool
