@@ -148,7 +148,7 @@ def test_nothing_to_compute_starts_no_worker(fake_plugins, tmp_path):
     specs = workload.specs(fake_plugins.plugins, n_situations=1, n_goals=3)
     _build(specs, tmp_path)
     with Store.open(tmp_path) as store, make_executor("process", workers=2) as ex:
-        table, summary = build_experience(specs, store, ex, progress=False)
+        _, summary = build_experience(specs, store, ex, progress=False)
         assert summary.cached_runs == 3 and not ex._pool  # all cached: no process was spawned
         empty, nothing = build_experience([], store, ex, progress=False)
         assert list(empty.columns) == list(RUN_COLUMNS) and empty.empty
