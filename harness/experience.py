@@ -268,13 +268,25 @@ def _optimizer_factory(name: str, origin: str):
     return factory
 
 
+_SEEDABLE: dict[Any, bool] = {}  # per process: factory -> takes a ``random_state`` parameter
+
+
 def _make_optimizer(spec: RunSpec, seed: int):
-    optimizer = _optimizer_factory(spec.optimizer, spec.optimizer_origin)(**spec.optimizer_params)
-    get_params = getattr(optimizer, "get_params", None)
-    if get_params is not None and "random_state" in get_params(deep=False) \
-            and get_params(deep=False)["random_state"] is None:
-        optimizer.set_params(random_state=seed)
-    return optimizer
+    """A fresh optimizer (no state carried between runs); an unset ``random_state`` gets the run's seed."""
+    factory = _optimizer_factory(spec.optimizer, spec.optimizer_origin)
+    seedable = _SEEDABLE.get(factory)
+    if seedable is None:
+        import inspect
+
+        try:
+            seedable = "random_state" in inspect.signature(factory).parameters
+        except (TypeError, ValueError):  # a builtin or C factory without a signature
+            seedable = False
+        _SEEDABLE[factory] = seedable
+    params = dict(spec.optimizer_params)
+    if seedable and params.get("random_state") is None:
+        params["random_state"] = seed
+    return factory(**params)
 
 
 def execute_run(spec: RunSpec) -> RunOutcome:
