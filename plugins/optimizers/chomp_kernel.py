@@ -81,43 +81,6 @@ def _box_sdf(R, c, half, b, p0, p1, p2):
 
 
 @njit(cache=True, inline="always")
-def _box_distance(R, c, half, b, p0, p1, p2):
-    """The distance of :func:`_box_sdf` alone (same operations, so the same value)."""
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    q0 = abs(R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z) - half[b, 0]
-    q1 = abs(R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z) - half[b, 1]
-    q2 = abs(R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z) - half[b, 2]
-    o0 = max(q0, 0.0)
-    o1 = max(q1, 0.0)
-    o2 = max(q2, 0.0)
-    dout = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
-    if dout > 0.0:
-        return dout
-    return max(q0, max(q1, q2))
-
-
-@njit(cache=True, inline="always")
-def _cylinder_distance(R, c, radius, half_height, b, p0, p1, p2):
-    """The distance of :func:`_cylinder_sdf` alone (same operations, so the same value)."""
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
-    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
-    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
-    q0 = np.sqrt(l0 * l0 + l1 * l1) - radius[b]
-    q1 = abs(l2) - half_height[b]
-    o0 = max(q0, 0.0)
-    o1 = max(q1, 0.0)
-    dout = np.sqrt(o0 * o0 + o1 * o1)
-    if dout > 0.0:
-        return dout
-    return max(q0, q1)
-
-
-@njit(cache=True, inline="always")
 def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
     """Exact SDF of capped cylinder ``b`` (axis = local z) and its world gradient (d, g0, g1, g2)."""
     x = p0 - c[b, 0]
@@ -239,42 +202,53 @@ def obstacle_cost_and_gradient(
     S = sphere_radius.shape[0]
     nb = box_half.shape[0]
     nc = cyl_r.shape[0]
-    Rw = np.empty((n, 3, 3))
+    Rw_all = np.empty((T, n, 3, 3))  # kept per waypoint: centres of far spheres are computed late
     box_near = np.empty((n, nb))
     cyl_near = np.empty((n, nc))
     group_closest = np.empty(n)
+    prev_center = np.empty((n, 3))
+    box_bound_lo = np.full((n, nb), -np.inf)   # lower bounds on sdf(group centre), see below
+    cyl_bound_lo = np.full((n, nc), -np.inf)
     # waypoints where sphere s costs something lie in [first[s], last[s]] (empty: first > last)
     first = np.full(S, T, dtype=np.int64)
     last = np.full(S, -1, dtype=np.int64)
     # ---- kinematics, distances and potentials
     for t in range(T):
+        Rw = Rw_all[t]
         _forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
-        # distance bound of each primitive from joint k's sphere group: a bounding-sphere test, then
-        # the SDF at the group's centre (the SDF is 1-Lipschitz, so a sphere ρ from the centre is at
-        # least sdf(centre) - ρ from the primitive); inf = the whole group is out of reach
+        # distance of each primitive from joint k's sphere group: the SDF at the group's centre (the
+        # SDF is 1-Lipschitz, so a sphere ρ from the centre is at least sdf(centre) - ρ from the
+        # primitive); inf = the whole group is out of reach. Between waypoints the centre moves by
+        # `step`, so the last exact value minus the distance moved since is a lower bound, and the
+        # SDF is only evaluated again once that bound comes within reach.
         for k in range(n):
             gc0 = Rw[k, 0, 0] * group_center[k, 0] + Rw[k, 0, 1] * group_center[k, 1] + Rw[k, 0, 2] * group_center[k, 2] + Ow[t, k, 0]
             gc1 = Rw[k, 1, 0] * group_center[k, 0] + Rw[k, 1, 1] * group_center[k, 1] + Rw[k, 1, 2] * group_center[k, 2] + Ow[t, k, 1]
             gc2 = Rw[k, 2, 0] * group_center[k, 0] + Rw[k, 2, 1] * group_center[k, 1] + Rw[k, 2, 2] * group_center[k, 2] + Ow[t, k, 2]
+            step = 0.0
+            if t > 0:
+                e0 = gc0 - prev_center[k, 0]
+                e1 = gc1 - prev_center[k, 1]
+                e2 = gc2 - prev_center[k, 2]
+                step = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            prev_center[k, 0] = gc0
+            prev_center[k, 1] = gc1
+            prev_center[k, 2] = gc2
             reach = group_radius[k] + eps
             for b in range(nb):
-                dx = gc0 - box_p[b, 0]
-                dy = gc1 - box_p[b, 1]
-                dz = gc2 - box_p[b, 2]
-                lim = reach + box_bound[b]
+                box_bound_lo[k, b] -= step
                 box_near[k, b] = np.inf
-                if dx * dx + dy * dy + dz * dz <= lim * lim:
+                if box_bound_lo[k, b] <= reach:
                     dg = _box_sdf(box_R, box_p, box_half, b, gc0, gc1, gc2)[0]
+                    box_bound_lo[k, b] = dg
                     if dg <= reach:
                         box_near[k, b] = dg
             for b in range(nc):
-                dx = gc0 - cyl_p[b, 0]
-                dy = gc1 - cyl_p[b, 1]
-                dz = gc2 - cyl_p[b, 2]
-                lim = reach + cyl_bound[b]
+                cyl_bound_lo[k, b] -= step
                 cyl_near[k, b] = np.inf
-                if dx * dx + dy * dy + dz * dz <= lim * lim:
+                if cyl_bound_lo[k, b] <= reach:
                     dg = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
+                    cyl_bound_lo[k, b] = dg
                     if dg <= reach:
                         cyl_near[k, b] = dg
         for k in range(n):
@@ -290,9 +264,12 @@ def obstacle_cost_and_gradient(
             j = sphere_joint[s]
             if j < 0:
                 # fixed to the base: it never moves, so its arc-length weight and cost are zero
-                X[t, s, 0] = sphere_offset[s, 0]
-                X[t, s, 1] = sphere_offset[s, 1]
-                X[t, s, 2] = sphere_offset[s, 2]
+                continue
+            # sdf(group centre) - ρ_s - r_s > eps: out of reach of every primitive; its centre is
+            # computed later, and only if a neighbouring waypoint needs it (NaN marks "not yet")
+            horizon = eps + sphere_reach[s]
+            if group_closest[j] > horizon:
+                X[t, s, 0] = np.nan
                 continue
             p0 = Rw[j, 0, 0] * sphere_offset[s, 0] + Rw[j, 0, 1] * sphere_offset[s, 1] + Rw[j, 0, 2] * sphere_offset[s, 2] + Ow[t, j, 0]
             p1 = Rw[j, 1, 0] * sphere_offset[s, 0] + Rw[j, 1, 1] * sphere_offset[s, 1] + Rw[j, 1, 2] * sphere_offset[s, 2] + Ow[t, j, 1]
@@ -300,14 +277,9 @@ def obstacle_cost_and_gradient(
             X[t, s, 0] = p0
             X[t, s, 1] = p1
             X[t, s, 2] = p2
-            # sdf(centre) - ρ_s - r_s > eps: this sphere is out of reach of the primitive
-            horizon = eps + sphere_reach[s]
-            if group_closest[j] > horizon:
-                continue
-            # the nearest primitive by distance alone; its gradient only if it is within eps
-            best = np.inf
-            best_b = -1
             reach = sphere_radius[s] + eps
+            best = np.inf
+            gb0 = gb1 = gb2 = 0.0
             for b in range(nb):
                 if box_near[j, b] > horizon:
                     continue
@@ -318,10 +290,9 @@ def obstacle_cost_and_gradient(
                 lim = box_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d = _box_distance(box_R, box_p, box_half, b, p0, p1, p2)
+                d, g0, g1, g2 = _box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
-                    best = d
-                    best_b = b
+                    best, gb0, gb1, gb2 = d, g0, g1, g2
             for b in range(nc):
                 if cyl_near[j, b] > horizon:
                     continue
@@ -331,16 +302,9 @@ def obstacle_cost_and_gradient(
                 lim = cyl_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d = _cylinder_distance(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
+                d, g0, g1, g2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
                 if d < best:
-                    best = d
-                    best_b = nb + b
-            if best - sphere_radius[s] > eps:
-                continue
-            if best_b < nb:
-                best, gb0, gb1, gb2 = _box_sdf(box_R, box_p, box_half, best_b, p0, p1, p2)
-            else:
-                best, gb0, gb1, gb2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, best_b - nb, p0, p1, p2)
+                    best, gb0, gb1, gb2 = d, g0, g1, g2
             d = best - sphere_radius[s]
             if d < 0.0:
                 C[t, s] = -d + 0.5 * eps
@@ -360,6 +324,12 @@ def obstacle_cost_and_gradient(
     for s in range(S):
         if first[s] > last[s]:
             continue
+        j = sphere_joint[s]
+        for t in range(max(first[s] - 3, 0), min(last[s] + 4, T)):
+            if np.isnan(X[t, s, 0]):
+                for i in range(3):
+                    X[t, s, i] = (Rw_all[t, j, i, 0] * sphere_offset[s, 0] + Rw_all[t, j, i, 1] * sphere_offset[s, 1]
+                                  + Rw_all[t, j, i, 2] * sphere_offset[s, 2] + Ow[t, j, i])
         for t in range(max(first[s] - 2, 0), min(last[s] + 3, T)):
             a = max(t - 1, 0)
             b = min(t + 1, T - 1)
