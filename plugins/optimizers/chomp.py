@@ -224,6 +224,29 @@ class Chomp(Optimizer):
             )
 
 
+def warm_up(robot_name: str = "panda") -> float:
+    """Compile the numba kernels of both optimizers, or load them from numba's on-disk cache.
+
+    A process's first run otherwise pays for it (tens of seconds into an empty cache, ~0.2 s from
+    the cache); an executor's per-worker warm-up can call this. Returns the seconds it took.
+    """
+    from harness.world.goalset import grasp_region_for
+    from harness.world.robot import load_robot
+    from harness.world.scene import Box, Cylinder, Scene
+    from harness_plugins.optimizers.goalset_chomp import GoalSetChomp, project_goal
+
+    t0 = time.perf_counter()
+    robot = load_robot(robot_name)
+    scene = Scene(Box((0.8, 1.2, 0.2), (0.75, 0.0, 0.1)), Cylinder(0.03, 0.2, (0.55, 0.0, 0.3)))
+    region = grasp_region_for(scene, 0.0, robot)
+    goal, _ = project_goal(robot, region, robot.nominal)
+    for cls in (Chomp, GoalSetChomp):
+        opt = cls(max_iterations=1, n_waypoints=8)
+        problem = Problem(robot, scene, robot.nominal, goal, region)
+        opt.descend(problem, opt.initial_trajectory(problem))
+    return time.perf_counter() - t0
+
+
 @hookimpl
 def harness_register_optimizers(register):
     register("chomp", Chomp)

@@ -161,3 +161,7 @@ def test_entry_points_expose_both_optimizers():
     pm = get_plugin_manager(strict=True, refresh=True)
     assert {"chomp", "goalset_chomp"} <= set(pm.names("optimizers"))
     assert isinstance(pm.create("optimizers", "goalset_chomp", max_iterations=10), GoalSetChomp)
+
+
+def test_warm_up_compiles_both_loops():
+    assert chomp_module.warm_up() > 0.0
