@@ -230,10 +230,11 @@ def warm_up(robot_name: str = "panda") -> float:
     A process's first run otherwise pays for it (tens of seconds into an empty cache, ~0.2 s from
     the cache); an executor's per-worker warm-up can call this. Returns the seconds it took.
     """
+    from harness_plugins.optimizers.goalset_chomp import GoalSetChomp, project_goal
+
     from harness.world.goalset import grasp_region_for
     from harness.world.robot import load_robot
     from harness.world.scene import Box, Cylinder, Scene
-    from harness_plugins.optimizers.goalset_chomp import GoalSetChomp, project_goal
 
     t0 = time.perf_counter()
     robot = load_robot(robot_name)
