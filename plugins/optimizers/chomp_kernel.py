@@ -34,7 +34,7 @@ from harness_plugins.optimizers.arc_length import TANGENT_EPS
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _box_sdf(R, c, half, b, p0, p1, p2):
     """Exact SDF of box ``b`` at (p0, p1, p2) and its world gradient (d, g0, g1, g2).
 
@@ -80,7 +80,7 @@ def _box_sdf(R, c, half, b, p0, p1, p2):
             R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * g2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
     """Exact SDF of capped cylinder ``b`` (axis = local z) and its world gradient (d, g0, g1, g2)."""
     x = p0 - c[b, 0]
@@ -122,7 +122,7 @@ def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
             R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * gz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _forward_kinematics(q, parent, placement, axis, Rw, ow, zw, t):
     """World rotation Rw (n,3,3), origin ow[t] (n,3) and axis zw[t] (n,3) of every joint at q."""
     n = q.shape[0]
@@ -182,7 +182,7 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
             np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def obstacle_cost_and_gradient(
     xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius,
     group_center, group_radius, sphere_reach,
@@ -460,28 +460,33 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
     than a few kernel calls. The arrays are read-only.
     """
     chain = robot.chain
-    if np.any(chain.parent >= np.arange(len(chain.parent))):
-        raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
     arr = scene.arrays(include_target)
-
-    def f64(a):
-        out = np.array(a, dtype=np.float64, order="C")
-        out.setflags(write=False)
-        return out
-
-    def i64(a):
-        out = np.array(a, dtype=np.int64, order="C")
-        out.setflags(write=False)
-        return out
-
     return (
-        i64(chain.parent), f64(chain.placement), f64(chain.axis), i64(chain.sphere_joint),
-        f64(chain.sphere_offset), f64(chain.sphere_radius), *map(f64, sphere_groups(chain)),
-        f64(arr.box_rotation), f64(arr.box_position), f64(arr.box_half), f64(np.linalg.norm(arr.box_half, axis=1)),
-        f64(arr.cyl_rotation), f64(arr.cyl_position), f64(arr.cyl_radius), f64(arr.cyl_half_height),
-        f64(np.hypot(arr.cyl_radius, arr.cyl_half_height)),
+        *chain_arguments(robot), _read_only(chain.sphere_joint, np.int64),
+        *map(_read_only, (
+            chain.sphere_offset, chain.sphere_radius, *sphere_groups(chain),
+            arr.box_rotation, arr.box_position, arr.box_half, np.linalg.norm(arr.box_half, axis=1),
+            arr.cyl_rotation, arr.cyl_position, arr.cyl_radius, arr.cyl_half_height,
+            np.hypot(arr.cyl_radius, arr.cyl_half_height),
+        )),
         float(collision_clearance),
     )
+
+
+def _read_only(a, dtype=np.float64) -> np.ndarray:
+    out = np.array(a, dtype=dtype, order="C")
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def chain_arguments(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chain's (parent, placement, axis) as the read-only arrays every kernel receives (one
+    array type everywhere, so numba compiles each function once)."""
+    chain = robot.chain
+    if np.any(chain.parent >= np.arange(len(chain.parent))):
+        raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
+    return _read_only(chain.parent, np.int64), _read_only(chain.placement), _read_only(chain.axis)
 
 
 class FastObstacleCost:

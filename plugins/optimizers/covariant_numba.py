@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, obstacle_cost_and_gradient
+from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, chain_arguments, obstacle_cost_and_gradient
 from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
 
@@ -43,7 +43,7 @@ def tridiagonal_cholesky(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return l, m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cholesky_solve(l, m, b, out):
     """out = A⁻¹ b for A = L Lᵀ with L bidiagonal (diag l, subdiag m); b, out (N, n).
 
@@ -63,7 +63,7 @@ def _cholesky_solve(l, m, b, out):
             out[i, j] = (out[i, j] - m[i + 1] * out[i + 1, j]) / l[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_placement, center, h, C):
     """h(q) (5,) and C = ∂h/∂q (5, n) of the side-grasp region (see the module docstring)."""
     n = q.shape[0]
@@ -101,7 +101,7 @@ def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_place
         k = parent[k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cholesky_solve_small(M, B):
     """Solve (M + ridge I) X = B in place of B for small symmetric positive semi-definite M
     (the ridge of goalset_chomp._solve_psd keeps it finite at singular configurations)."""
@@ -133,7 +133,7 @@ def _cholesky_solve_small(M, B):
             B[i, c] = v / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
     """Goal Set CHOMP step with the goal's joint limits as an active set (goalset_chomp.projected_step)."""
     N, n = G.shape
@@ -205,7 +205,7 @@ def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
                 active[k] = True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _evaluate(xi, kernel, lam, w, g_obs, work):
     """U = λ f_prior + w f_obs of ``xi``, writing ∇f_obs into ``g_obs``; returns (U, f_prior, f_obs)."""
     (parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
@@ -225,7 +225,7 @@ def _evaluate(xi, kernel, lam, w, g_obs, work):
     return lam * f_prior + w * f_obs, f_prior, f_obs
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
             h, C, grad, G, delta):
     """One covariant step of ``xi`` in place: Δ = -rate A⁻¹∇U (or the projected step), capped, clipped."""
@@ -262,7 +262,7 @@ def _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, c
             xi[i + 1, k] = min(max(v, lower[k]), upper[k])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _goal_residual(xi, kernel, grasp, h, C):
     """h, C at the last waypoint; returns |h|."""
     grasp_joint, grasp_placement, center = grasp
@@ -274,7 +274,7 @@ def _goal_residual(xi, kernel, grasp, h, C):
     return np.sqrt(hn)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def scratch(xi, kernel, free_goal):
     """Work arrays of one run (kernel workspace, gradients, step, h, C), allocated once per run."""
     T, n = xi.shape
@@ -285,7 +285,7 @@ def scratch(xi, kernel, free_goal):
     return work, np.empty((T, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty(5), np.empty((5, n))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def one_iteration(xi, kernel, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
                   grasp, work_arrays):
     """Cost, gradient and one update of ``xi`` in place (what :func:`descend` does per iteration,
@@ -299,7 +299,7 @@ def one_iteration(xi, kernel, lam, w, rate, joint_update_limit, lower, upper, ch
     return U
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def descend(xi, kernel, lam, w, learning_rate, learning_rate_decay, max_iterations, tolerance,
             joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal, grasp, feasible_tol, history):
     """Run the covariant descent in place on ``xi`` (T, n); returns (status, iterations, U, f_prior, f_obs).
@@ -344,11 +344,10 @@ def descend(xi, kernel, lam, w, learning_rate, learning_rate_decay, max_iteratio
 
 def grasp_matches(robot, region, q: np.ndarray, tol: float = 1e-9) -> bool:
     """Whether :func:`grasp_residual_jacobian` reproduces ``region.residual`` / ``region.jacobian`` at q."""
-    chain = robot.chain
     h = np.empty(5)
     C = np.empty((5, robot.n_dof))
-    grasp_residual_jacobian(np.ascontiguousarray(q, dtype=float), chain.parent, chain.placement, chain.axis,
-                            chain.grasp_joint, chain.grasp_placement, np.asarray(region.center, dtype=float), h, C)
+    grasp_residual_jacobian(np.ascontiguousarray(q, dtype=float), *chain_arguments(robot),
+                            *grasp_arguments(robot, region), h, C)
     h_ref = np.asarray(region.residual(robot, q))
     C_ref = np.asarray(region.jacobian(robot, q))
     return h_ref.shape == h.shape and np.allclose(h, h_ref, atol=tol) and np.allclose(C, C_ref, atol=tol)
@@ -357,8 +356,8 @@ def grasp_matches(robot, region, q: np.ndarray, tol: float = 1e-9) -> bool:
 def grasp_arguments(robot, region) -> tuple:
     """The ``grasp`` argument of :func:`descend` (any centre when there is no region)."""
     chain = robot.chain
-    center = np.zeros(3) if region is None else np.asarray(region.center, dtype=np.float64)
-    return int(chain.grasp_joint), np.ascontiguousarray(chain.grasp_placement, dtype=np.float64), center
+    center = np.zeros(3) if region is None else np.array(region.center, dtype=np.float64)
+    return int(chain.grasp_joint), np.array(chain.grasp_placement, dtype=np.float64, order="C"), center
 
 
 def metric_arguments(metric) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
