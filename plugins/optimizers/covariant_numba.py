@@ -20,7 +20,11 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from harness_plugins.optimizers.chomp_kernel import _forward_kinematics, chain_arguments, obstacle_cost_and_gradient
+from harness_plugins.optimizers.chomp_kernel import (
+    _forward_kinematics,
+    chain_arguments,
+    obstacle_cost_and_gradient,
+)
 from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
 
