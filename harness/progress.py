@@ -149,5 +149,6 @@ class ExperienceProgress:
     def summary(self) -> str:
         fails = {s: n for s, n in sorted(self.statuses.items()) if s in FAILED_STATUSES}
         failures = ", ".join(f"{s} {n}" for s, n in fails.items()) or "none"
+        rate = f", {self.rate():.1f} runs/s" if self.computed_runs else ""
         return (f"{self.label}: {self.done} runs ({self.computed_runs} computed, {self.cached_runs} cached), "
-                f"failures: {failures}; {self.elapsed():.1f} s, {self.rate():.1f} runs/s")
+                f"failures: {failures}; {self.elapsed():.1f} s{rate}")
