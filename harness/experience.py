@@ -320,10 +320,21 @@ def execute_run(spec: RunSpec) -> RunOutcome:
 
 def _warm_up(spec: RunSpec) -> None:
     """Once per worker process, before its first run (see :func:`harness.executors.warm_up`):
-    import the optimizer's plugin and build the robot model and the first scene, so that the
-    first run's time limit and wall time measure the run only."""
-    _world(spec)
-    _optimizer_factory(spec.optimizer, spec.optimizer_origin)
+    import the optimizer's plugin, build the robot model and the first scene, and let the
+    plugin compile its kernels, so that the first run's time limit and wall time measure the
+    run only.
+
+    A plugin opts in with a ``warm_up(robot_name)`` callable on its optimizer class or in the
+    class's module (e.g. numba kernels compiled or loaded from their on-disk cache).
+    """
+    import sys
+
+    situation = _world(spec)[0]
+    factory = _optimizer_factory(spec.optimizer, spec.optimizer_origin)
+    hook = getattr(factory, "warm_up", None) or getattr(sys.modules.get(getattr(factory, "__module__", "")),
+                                                          "warm_up", None)
+    if callable(hook):
+        hook(situation.robot)
 
 
 execute_run.warm_up = _warm_up  # type: ignore[attr-defined]
