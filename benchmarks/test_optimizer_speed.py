@@ -76,7 +76,7 @@ def _params(optimizer):
     return optimizer.smoothness_cost_weight, optimizer.obstacle_cost_weight, optimizer.learning_rate
 
 
-def test_iteration_reference(benchmark, setup):
+def _reference_iteration(setup):
     robot, opt = setup["robot"], setup["optimizer"]
     ref = ReferenceObstacleCost(robot, setup["scene"], opt.collision_clearance, opt.include_target)
     metric = smoothness_metric(opt.n_waypoints, True)
@@ -92,12 +92,10 @@ def test_iteration_reference(benchmark, setup):
         xi[metric.free] = np.clip(xi[metric.free] + delta, robot.lower, robot.upper)
         return lam * metric.cost(xi) + w * f_obs, xi
 
-    benchmark.pedantic(iteration, rounds=15, iterations=1, warmup_rounds=1)
-    RESULTS["reference"] = benchmark.stats.stats.median
-    RESULTS["_ref_xi"] = iteration()[1]
+    return iteration
 
 
-def test_iteration_fast(benchmark, setup):
+def _fast_iteration(setup):
     robot, opt, field = setup["robot"], setup["optimizer"], setup["field"]
     metric = smoothness_metric(opt.n_waypoints, True)
     lam, w, rate = _params(opt)
@@ -110,12 +108,38 @@ def test_iteration_fast(benchmark, setup):
 
     def iteration():
         xi[:] = setup["xi"]
-        return one_iteration(xi, *args, work)
+        one_iteration(xi, *args, work)
+        return xi
 
+    return iteration
+
+
+def test_iteration_reference(benchmark, setup):
+    iteration = _reference_iteration(setup)
+    benchmark.pedantic(iteration, rounds=15, iterations=1, warmup_rounds=1)
+    RESULTS["reference"] = benchmark.stats.stats.median
+
+
+def test_iteration_fast(benchmark, setup):
+    iteration = _fast_iteration(setup)
     benchmark.pedantic(iteration, rounds=2000, iterations=1, warmup_rounds=10)
     RESULTS["fast"] = benchmark.stats.stats.median
-    if "_ref_xi" in RESULTS:  # the same update as the reference's
-        RESULTS["max_update_difference"] = float(np.max(np.abs(xi - RESULTS["_ref_xi"])))
+    # the same update as the reference's
+    RESULTS["max_update_difference"] = float(np.max(np.abs(iteration() - _reference_iteration(setup)()[1])))
+    # the machine is shared: alternate the two so that both see the same load
+    ref, fast = _reference_iteration(setup), iteration
+    ref_times, fast_times = [], []
+    for _ in range(15):
+        t0 = time.perf_counter()
+        ref()
+        t1 = time.perf_counter()
+        for _ in range(50):
+            fast()
+        t2 = time.perf_counter()
+        ref_times.append(t1 - t0)
+        fast_times.append((t2 - t1) / 50)
+    RESULTS["interleaved_ratio"] = float(np.median(ref_times) / np.median(fast_times))
+    benchmark.extra_info["interleaved_ratio"] = RESULTS["interleaved_ratio"]
 
 
 def test_goalset_chomp_run(benchmark, setup):
@@ -206,6 +230,8 @@ def _summary(tr):
     if "reference" in RESULTS:
         lines.append(f"  iteration: reference {ms(RESULTS['reference'])}, fast {1e6 * RESULTS['fast']:.1f} us, "
                      f"ratio {RESULTS['reference'] / RESULTS['fast']:.0f}x (target >= 100x)")
+    if "interleaved_ratio" in RESULTS:
+        lines.append(f"  ratio with the two alternating (same load): {RESULTS['interleaved_ratio']:.0f}x")
     if "max_update_difference" in RESULTS:
         lines.append(f"  fast and reference updates differ by at most {RESULTS['max_update_difference']:.1e} rad")
     if "run" in RESULTS:
