@@ -106,6 +106,14 @@ class Chomp(Optimizer):
     version = "1"
     _free_goal = False
 
+    @staticmethod
+    def warm_up(robot_name: str = "panda") -> float:
+        """Compile (or load from numba's cache) the kernels; see the module's :func:`warm_up`.
+
+        Looked up by the experience builder's per-worker warm-up on the optimizer class.
+        """
+        return warm_up(robot_name)
+
     def __init__(
         self,
         learning_rate: float = 8.0,

@@ -163,5 +163,6 @@ def test_entry_points_expose_both_optimizers():
     assert isinstance(pm.create("optimizers", "goalset_chomp", max_iterations=10), GoalSetChomp)
 
 
-def test_warm_up_compiles_both_loops():
+def test_warm_up_compiles_both_loops_and_is_found_on_both_classes():
     assert chomp_module.warm_up() > 0.0
+    assert GoalSetChomp.warm_up("panda") > 0.0 and callable(Chomp.warm_up)
