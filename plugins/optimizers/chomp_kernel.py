@@ -10,10 +10,14 @@ ReferenceObstacleCost` returns (tested to 1e-8 relative), only about two orders 
 
 Why it is fast:
 
-- no Python per waypoint or sphere, and no temporary arrays beyond a few (T, S, 3) buffers;
-- primitives whose bounding sphere is farther than ``radius + eps`` from a body sphere are skipped:
-  their potential is zero, and the minimum over the remaining primitives is the scene's minimum
-  whenever that minimum matters (c > 0);
+- no Python per waypoint or sphere, and the (T, S, 3) buffers are reused between calls;
+- culling that never changes the result: a primitive is skipped for a sphere when it provably lies
+  farther than ``eps`` from it (the SDF at the centre of the sphere's link group minus the sphere's
+  offset from that centre, that SDF itself bounded between waypoints by how far the centre moved,
+  and the primitive's bounding sphere); a skipped primitive has zero potential, and the minimum over
+  the others is the scene's minimum whenever the minimum matters (c > 0). Spheres out of reach of
+  everything get their centre only if a neighbouring waypoint's arc length needs it, and the
+  gradient of the SDF is only taken where c > 0;
 - the sphere Jacobians are never formed: with J_b's column k = z_k × (x_b - o_k) for the joints k
   that move sphere b, Σ_b J_bᵀ F_b has entry k = z_k · (Σ_b x_b × F_b - o_k × Σ_b F_b), the sums
   running over the spheres below joint k, which one sweep from the tip to the base accumulates.
@@ -22,7 +26,8 @@ The workspace force uses the κ form of :mod:`harness_plugins.optimizers.arc_len
 waypoints, F_t = w_t ∇c_t - ½(c_{t+1} - c_{t-1}) ū_t - c̄_t w_t κ_t with w_t κ_t = ½(u_{t+1} - u_{t-1}),
 which is algebraically the exact gradient of the discrete arc-length functional.
 ``cache=True`` keeps the compiled code on disk (``__pycache__``), so only the first process ever
-pays the compile time.
+pays the compile time; ``error_model="numpy"`` drops Python's division-by-zero checks (a zero
+division gives inf/NaN, which the loop reports as ``diverged``).
 """
 
 from __future__ import annotations
