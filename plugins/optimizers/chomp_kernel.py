@@ -16,8 +16,7 @@ Why it is fast:
   offset from that centre, that SDF itself bounded between waypoints by how far the centre moved,
   and the primitive's bounding sphere); a skipped primitive has zero potential, and the minimum over
   the others is the scene's minimum whenever the minimum matters (c > 0). Spheres out of reach of
-  everything get their centre only if a neighbouring waypoint's arc length needs it, and the
-  gradient of the SDF is only taken where c > 0;
+  everything get their centre only if a neighbouring waypoint's arc length needs it;
 - the sphere Jacobians are never formed: with J_b's column k = z_k × (x_b - o_k) for the joints k
   that move sphere b, Σ_b J_bᵀ F_b has entry k = z_k · (Σ_b x_b × F_b - o_k × Σ_b F_b), the sums
   running over the spheres below joint k, which one sweep from the tip to the base accumulates.
