@@ -82,8 +82,9 @@ class MinimalFeatures(Feature):
     Parameters
     ----------
     clearance : float
-        ε of the obstacle potential c (metres): obstacles cost from this clearance on. Use the
-        optimizer's ``collision_clearance`` so the two cost features measure what it minimises.
+        ε of the obstacle potential c (metres): obstacles cost from this clearance on. The default,
+        0.1 m, is Goal Set CHOMP's default ``collision_clearance``, so the cost features measure
+        what the optimizer minimises; set both together in a suite that changes one.
     target_collision_window : int
         m, the number of last straight-line configurations ``target_collision`` looks at (the goal
         configuration included); clipped to the number of waypoints.
@@ -107,7 +108,7 @@ class MinimalFeatures(Feature):
         "target_collision",
     )
 
-    def __init__(self, clearance: float = 0.05, target_collision_window: int = 8,
+    def __init__(self, clearance: float = 0.1, target_collision_window: int = 8,
                  target_tolerance: float = 0.0, include_target: bool = True):
         self.clearance = clearance
         self.target_collision_window = target_collision_window
