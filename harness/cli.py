@@ -133,7 +133,30 @@ def run_cmd(suite, out_dir, cache_dir, executor, workers, scheduler, fresh, stri
     plugins = _plugins(strict_plugins)
     result = run_suite(suite, out_dir=out_dir, cache_dir=cache_dir, executor=executor, workers=workers,
                        scheduler=scheduler, fresh=fresh, plugins=plugins)
+    _print_leaderboard(result.leaderboard)
+    click.echo(f"wrote {result.out_dir}/leaderboard.md, leaderboard.json, report.html and figures/", err=True)
+    if result.exit_code == 3:
+        click.echo("some optimizer runs failed (see runs.csv, column status); exit 3", err=True)
     sys.exit(result.exit_code)
+
+
+def _print_leaderboard(board: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=None if sys.stdout.isatty() else 110)
+    for exp in board.get("experiments", []):
+        table = Table(title=f"{board.get('suite')} / {exp['name']}: loss over min (%)")
+        for col in ("method", "variant", "mean", "median", "95 % CI", "best goal", "collision free"):
+            table.add_column(col, justify="left" if col in ("method", "variant") else "right")
+        fmt = lambda x: "–" if x is None else f"{x:.2f}"  # noqa: E731
+        for r in exp["rows"]:
+            loss = r["loss_over_min_pct"]
+            ci = loss.get("ci95")
+            table.add_row(r["method"], r["variant"] or "–", fmt(loss["mean"]), fmt(loss["median"]),
+                          "–" if not ci else f"[{ci[0]:.1f}, {ci[1]:.1f}]", fmt(r["best_goal_rate"]),
+                          fmt(r["collision_free_rate"]))
+        console.print(table)
 
 
 def main():  # console script entry point

@@ -1,6 +1,7 @@
 """Plugin discovery through entry points, helpful errors, broken and disabled plugins (issue 2)."""
 
 import json
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -108,9 +109,12 @@ def test_disable_plugins_skips_named_modules():
 @pytest.mark.slow
 def test_example_plugin_package_is_found_through_its_entry_point(tmp_path):
     target = tmp_path / "site"
+    source = tmp_path / "src"  # a copy, so the build leaves nothing in the repository
+    shutil.copytree(REPO / "examples" / "harness-plugin-example", source,
+                    ignore=shutil.ignore_patterns("build", "*.egg-info"))
     install = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-         "--target", str(target), str(REPO / "examples" / "harness-plugin-example")],
+         "--target", str(target), str(source)],
         capture_output=True, text=True, timeout=300,
     )
     assert install.returncode == 0, install.stderr
