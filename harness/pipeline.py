@@ -79,23 +79,33 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     out = Path(out_dir) if out_dir else Path("runs") / suite.name
     cache = Path(cache_dir) if cache_dir else default_cache_dir()
 
-    robot = load_robot(suite.robot)
-    worlds = build_worlds(suite, robot, cache)
-    redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
-    if redrawn:
-        log.info("%d situations were redrawn for having fewer than %d goals", redrawn,
-                 suite.task.goal_set.min_goals)
-    grasp_height = suite.task.goal_set.grasp_height
+    stages: dict[str, float] = {}
+    clock = [time.monotonic()]
 
-    specs = [
-        make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
-        for split in worlds for w in worlds[split] for goal in w.goal_set.goals
-    ]
+    def stage(name: str) -> None:
+        now = time.monotonic()
+        stages[name] = round(now - clock[0], 2)
+        clock[0] = now
+        log.info("stage %s: %.1f s", name, stages[name])
+
+    robot = load_robot(suite.robot)
+    grasp_height = suite.task.goal_set.grasp_height
     store = Store.open(cache)
     try:
         with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
+            worlds = build_worlds(suite, robot, cache, executor=ex)
+            stage("situations_and_goal_sets")
+            redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
+            if redrawn:
+                log.info("%d situations were redrawn for having fewer than %d goals", redrawn,
+                         suite.task.goal_set.min_goals)
+            specs = [
+                make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
+                for split in worlds for w in worlds[split] for goal in w.goal_set.goals
+            ]
             runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
                                              retries=suite.execution.retries)
+            stage("experience")
             features = build_feature_table(
                 [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
                 robot, feature_plugins, _n_waypoints(suite, plugins),
@@ -104,16 +114,19 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                 runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
                 on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
             )
+            stage("features")
             runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
             experiments = [
                 _run_experiment(exp, suite, table, plugins, method_factories, runner, store)
                 for exp in suite.experiments
             ]
+        stage("methods")
         images = None
         if suite.report.render and suite.report.figures:
             from harness.report.render import report_images
 
             images = report_images(worlds, runs, experiments, store, robot, suite)
+            stage("renders")
     finally:
         store.close()
 
@@ -124,6 +137,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         "wall_s": round(time.monotonic() - t0, 2),
         "experience_wall_s": round(summary.wall_s, 2),
         "failures": dict(summary.failures),
+        "stages_s": stages,
     }
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
                                 figures=suite.report.figures, extra_images=images)

@@ -98,8 +98,13 @@ def build_world(split: str, spec, index: int, robot, goal_spec, cache: Path | No
     )
 
 
-def build_worlds(suite, robot, cache_dir: Path | str | None, splits: list[str] | None = None) -> dict[str, list[World]]:
-    """Every situation of the named splits (default: those the experiments use)."""
+def build_worlds(suite, robot, cache_dir: Path | str | None, splits: list[str] | None = None,
+                 executor=None) -> dict[str, list[World]]:
+    """Every situation of the named splits (default: those the experiments use).
+
+    ``executor`` (a :mod:`harness.executors` executor) is accepted so the goal sets can be built
+    in parallel; this implementation builds them in the driver.
+    """
     from harness.world.situations import check_split
 
     cache = Path(cache_dir) / "goalsets" if cache_dir else None
