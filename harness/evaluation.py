@@ -25,7 +25,9 @@ best (ties: the first in grid order) is refitted on train and used on test.
 from __future__ import annotations
 
 import itertools
+import logging
 import time
+import traceback
 import zlib
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator, Mapping, Sequence
@@ -41,6 +43,7 @@ Runner = Callable[[str, np.ndarray], dict]
 
 Factory = Callable[..., Any]
 
+log = logging.getLogger("harness.evaluation")
 CHOICE_COLUMNS = (
     "situation_id", "chosen_yaw_index", "chosen_cost", "min_cost", "loss_over_min_pct", "best",
     "collision_free", "status", "failed", "excluded", "choose_ms", "run_wall_s", "run_key", "note",
@@ -182,6 +185,7 @@ class MethodResult:
     choices: pd.DataFrame
     fit_s: float
     predictions: pd.DataFrame | None = None
+    error: str | None = None  # the traceback when the method itself failed (no choices then)
 
     @property
     def label(self) -> str:
@@ -404,7 +408,20 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
     results, curves, notes = [], [], []
     for factory, spec in methods:
         run = as_method_run(spec)
-        result, learner = _evaluate(factory, run, train, validation, test, runner, seed)
+        try:
+            result, learner = _evaluate(factory, run, train, validation, test, runner, seed)
+        except Exception as exc:  # one broken method must not cost the others their rows
+            label = run.method if run.variant is None else f"{run.method} ({run.variant})"
+            trace = traceback.format_exc()
+            log.error("experiment %s: method %s failed and is reported without scores:\n%s",
+                      experiment.name, label, trace)
+            results.append(MethodResult(
+                method=run.method, variant=run.variant, hyperparameters=dict(run.params), validation_curve=[],
+                choices=pd.DataFrame({c: pd.Series(dtype=object) for c in CHOICE_COLUMNS}), fit_s=0.0,
+                error=f"{type(exc).__name__}: {exc}",
+            ))
+            notes.append(f"{label}: failed ({type(exc).__name__}: {exc}); no scores")
+            continue
         results.append(result)
         if goal_counts:
             curve = goal_count_curve(learner, run.method, run.variant, test, goal_counts, seed)

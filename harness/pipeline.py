@@ -141,7 +141,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     }
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
                                 figures=suite.report.figures, extra_images=images)
-    failed = sum(summary.failures.values())
+    failed = sum(summary.failures.values()) + sum(m.error is not None for e in experiments for m in e.methods)
     return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
 
 

@@ -89,6 +89,8 @@ def leaderboard_row(result: MethodResult, n_boot: int, seed: int) -> dict[str, A
         "failed_choices": s["failed_choices"],
         "excluded_situations": s["excluded_situations"],
     }
+    if result.error:
+        row["error"] = result.error
     return jsonable(row)
 
 

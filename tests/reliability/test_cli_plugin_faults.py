@@ -5,8 +5,8 @@
 * an optimizer returning NaN: ``diverged``; a method that chose such a run has it counted in
   ``failed_choices`` and scored as the situation's worst goal, never dropped from its mean — checked
   against numbers recomputed here from runs.csv;
-* a learner raising in ``fit``: loud and nothing of the experience lost (the part that holds today),
-  and the behaviour the issue asks for (the other methods' leaderboard, exit 3) as a strict xfail.
+* a learner raising in ``fit``: loud, nothing of the experience lost, only its own method failed
+  (listed with its error and null scores), the other methods' leaderboard written, exit 3.
 
 The faulty runs are known in advance: the fake optimizer picks them by a hash of the goal
 (``harness_test_fakes.selected``), whatever the order the workers run them in.
@@ -196,13 +196,15 @@ def test_a_learner_raising_in_fit_is_loud_and_loses_no_optimizer_run(learner_fau
     assert (dataset["optimizer_runs"], dataset["cached_runs"]) == (0, computed)
 
 
-@pytest.mark.xfail(strict=True, reason="a learner raising aborts `harness run` (exit 1, traceback, no "
-                   "leaderboard); issue 10 case 2 asks for that method to be marked failed, the other "
-                   "methods' leaderboard written and exit 3 (needs harness/evaluation.py + pipeline.py)")
 def test_a_learner_raising_in_fit_fails_only_its_method(learner_fault_run):
     tmp, proc = learner_fault_run
     assert proc.returncode == 3, proc.stderr
     board = json.loads((tmp / "out" / "leaderboard.json").read_text())
-    methods = {r["method"] for r in board["experiments"][0]["rows"]}
-    assert {"random", "oracle"} <= methods
+    rows = {r["method"]: r for r in board["experiments"][0]["rows"]}
+    assert {"random", "oracle", "raise_in_fit"} <= set(rows)
+    assert rows["oracle"]["loss_over_min_pct"]["mean"] == 0.0
+    # the failed method is listed with its error and no scores, never with made-up numbers
+    assert "injected learner fault in fit" in rows["raise_in_fit"]["error"]
+    assert rows["raise_in_fit"]["loss_over_min_pct"]["mean"] is None
+    assert rows["raise_in_fit"]["n_test_situations"] == 0
     assert "injected learner fault in fit" in proc.stderr
