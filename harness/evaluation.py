@@ -19,7 +19,10 @@ Failures are never dropped silently:
 
 The validation search (issue 7 item 2) lives here, not in the learners: every combination of the
 learner's declared grid is fitted on train and scored by its mean loss over min on validation; the
-best (ties: the first in grid order) is refitted on train and used on test.
+best (ties: the first in grid order) is refitted on train and used on test. The validation
+situations are prepared once per experiment and a chosen row is scored from arrays, without
+building a choices table per combination (the same numbers as :func:`choose_all` and
+:func:`mean_loss`).
 """
 
 from __future__ import annotations
@@ -313,20 +316,94 @@ def _predictions(learner: Any, test: GoalTable) -> pd.DataFrame | None:
     return pd.concat(parts, ignore_index=True) if parts else None
 
 
+@dataclass
+class _OfferedRows(GoalTable):
+    """A situation's rows offered to every grid combination: the feature matrix is extracted from
+    the frame once (``X`` hands out a fresh copy each time, as :class:`GoalTable` does)."""
+
+    _features: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def X(self) -> np.ndarray:
+        if self._features is None:
+            self._features = GoalTable.X.fget(self)
+        return self._features.copy()
+
+
+@dataclass
+class _ValidationSituation:
+    """One validation situation, prepared once for every grid combination (and method) scored on it:
+    the rows a learner is offered and what scoring a chosen row needs (as :func:`score_choice`)."""
+
+    situation_id: str
+    frame: pd.DataFrame
+    hidden: GoalTable      # outcomes removed (what a learner sees)
+    shown: GoalTable       # outcomes kept (the oracle)
+    cost: np.ndarray
+    status: list[str]
+    min_cost: float
+    worst: float
+
+
+def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
+    """The scored situations of a validation split (excluded ones count in no mean)."""
+    out = []
+    for sid, frame in _situations(table):
+        if exclusion_reason(frame) is not None:
+            continue
+        ok = _successful(frame)
+        cost = frame["cost"].to_numpy(dtype=float)
+        shown = _OfferedRows(frame, table.feature_columns, table.trajectory, table.extras)
+        hidden = shown.without_outcomes()
+        hidden = _OfferedRows(hidden.frame, hidden.feature_columns, hidden.trajectory, hidden.extras)
+        out.append(_ValidationSituation(
+            sid, frame, hidden, shown, cost, [str(v) for v in frame["status"]],
+            float(cost[ok].min()), float(cost[ok].max()),
+        ))
+    return out
+
+
+def _validation_loss(learner: Any, situations: list[_ValidationSituation], runner: Runner | None,
+                     seed: int) -> tuple[float, int]:
+    """Mean loss over min of a fitted learner on prepared validation situations, and their number.
+
+    The same numbers as ``mean_loss(choose_all(learner, validation, runner, seed))``, without
+    building the choices table: a chosen row is scored from the prepared arrays exactly as
+    :func:`score_choice` does, a trajectory through :func:`score_choice` itself.
+    """
+    outcomes = bool(getattr(learner, "needs_outcomes", False))
+    losses = []
+    for s in situations:
+        choice = learner.choose(s.shown if outcomes else s.hidden, situation_rng(seed, s.situation_id))
+        if not isinstance(choice, Choice):
+            raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
+                            "expected harness.api.Choice")
+        if choice.row is None:
+            losses.append(score_choice(s.situation_id, s.frame, choice, runner)["loss_over_min_pct"])
+            continue
+        r = int(choice.row)
+        if not 0 <= r < len(s.cost):
+            raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.cost)} rows offered")
+        cost = float(s.cost[r])
+        failed = s.status[r] in FAILED_STATUSES or not np.isfinite(cost)
+        losses.append(loss_over_min_pct(s.worst if failed else cost, s.min_cost))
+    return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
+
+
 def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: GoalTable | None,
-              test: GoalTable, runner: Runner | None, seed: int) -> tuple[MethodResult, Any]:
+              test: GoalTable, runner: Runner | None, seed: int,
+              prepared: list[_ValidationSituation] | None = None) -> tuple[MethodResult, Any]:
     label = run.method if run.variant is None else f"{run.method} ({run.variant})"
     params = dict(run.params)
     curve: list[dict[str, Any]] = []
     best_combo: dict[str, Any] = {}
     if run.grid and validation is not None:
+        situations = prepared if prepared is not None else _prepare_validation(validation)
         best_loss = np.inf
         for combo in _grid_combinations(run.grid):
             learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
-            choices = choose_all(learner, validation, runner, seed)
-            loss = mean_loss(choices)
-            curve.append({"params": combo, "loss_over_min_pct": loss,
-                          "n_situations": int((~choices["excluded"].astype(bool)).sum())})
+            loss, n_situations = _validation_loss(learner, situations, runner, seed)
+            curve.append({"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations})
             if np.isfinite(loss) and loss < best_loss:  # strict: ties keep the first in grid order
                 best_loss, best_combo = loss, combo
         if not np.isfinite(best_loss):
@@ -406,10 +483,13 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
     if goal_counts is None:
         goal_counts = getattr(experiment, "goal_counts", None)
     results, curves, notes = [], [], []
+    prepared = None  # the validation situations, prepared once for every method's search
     for factory, spec in methods:
         run = as_method_run(spec)
         try:
-            result, learner = _evaluate(factory, run, train, validation, test, runner, seed)
+            if prepared is None and run.grid and validation is not None:
+                prepared = _prepare_validation(validation)
+            result, learner = _evaluate(factory, run, train, validation, test, runner, seed, prepared)
         except Exception as exc:  # one broken method must not cost the others their rows
             label = run.method if run.variant is None else f"{run.method} ({run.variant})"
             trace = traceback.format_exc()
