@@ -10,7 +10,7 @@ from harness_plugins.learners._common import CostRegressor, fit_scaler
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from harness import hookimpl
 from harness.api import GoalTable
@@ -19,6 +19,23 @@ TRUNCATE_QUANTILES = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
 # L-BFGS-B iterations of the marginal-likelihood fit: bounds the worst case (a flat likelihood
 # surface, e.g. with outliers) without changing well-posed fits, which converge in far fewer.
 MAX_KERNEL_ITER = 50
+
+
+_BLAS_CONTROLLER: ThreadpoolController | None = None
+
+
+def _one_blas_thread():
+    """``threadpool_limits(limits=1, user_api="blas")`` without rescanning the loaded libraries.
+
+    ``threadpool_limits`` inspects every loaded shared library on each call (~3 ms), and
+    :meth:`GaussianProcess.score` runs once per situation. The controller is built at the first
+    call, when numpy's and scipy's BLAS (imported with this module) are loaded: the libraries a GP
+    computes with, so the thread limit, and hence the numbers, are the same as before.
+    """
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def _bounded_lbfgs(obj_func, initial_theta, bounds):
@@ -89,7 +106,7 @@ class GaussianProcess(CostRegressor):
     def fit(self, table: GoalTable) -> GaussianProcess:
         # Cholesky factors of a few hundred rows are several times faster on one BLAS thread than on
         # threads competing with the harness's own worker processes.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _one_blas_thread():
             return self._fit(table)
 
     def _fit(self, table: GoalTable) -> GaussianProcess:
@@ -124,8 +141,9 @@ class GaussianProcess(CostRegressor):
 
     def score(self, table: GoalTable) -> np.ndarray:
         X = self._features(table)
-        with threadpool_limits(limits=1, user_api="blas"):
-            return self.gp_.predict(self.scaler_.transform(X))
+        with _one_blas_thread():
+            # StandardScaler.transform's arithmetic (subtract, then divide) without its ~0.1 ms of input checks
+            return self.gp_.predict((X - self.scaler_.mean_) / self.scaler_.scale_)
 
 
 @hookimpl
