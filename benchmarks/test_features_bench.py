@@ -11,20 +11,13 @@ from harness.api import FeatureContext
 from harness.features import straight_lines
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
-from harness.world.scene import Box, Cylinder, Scene
 from harness_plugins.features.minimal import MinimalFeatures
 
 
 @pytest.fixture(scope="module")
-def context():
+def context(cluttered_scene):
     robot = load_robot("panda")
-    scene = Scene(
-        table=Box(size=(0.8, 1.2, 0.2), position=(0.75, 0.0, 0.1)),
-        target=Cylinder(radius=0.03, height=0.2, position=(0.45, 0.0, 0.3)),
-        obstacles=(Box(size=(0.06, 0.08, 0.25), position=(0.45, 0.3, 0.325)),
-                   Cylinder(radius=0.04, height=0.3, position=(0.62, -0.2, 0.35)),
-                   Box(size=(0.1, 0.05, 0.15), position=(0.3, -0.28, 0.275))),
-    )
+    scene = cluttered_scene
     goal_set = build_goal_set(robot, scene, robot.nominal, n_yaw=16)
     lines = straight_lines(robot.nominal, goal_set.configurations(), 64)
     return FeatureContext(situation=None, robot=robot, scene=scene, goal_set=goal_set, straight_lines=lines)

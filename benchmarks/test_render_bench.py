@@ -12,19 +12,12 @@ import pytest
 from harness.report.render import BEST_RGBA, CHOSEN_RGBA, cost_colours, render_scene
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
-from harness.world.scene import Box, Cylinder, Scene
 
 
 @pytest.fixture(scope="module")
-def world():
+def world(cluttered_scene):
     robot = load_robot("panda")
-    scene = Scene(
-        table=Box(size=(0.8, 1.2, 0.2), position=(0.75, 0.0, 0.1)),
-        target=Cylinder(radius=0.03, height=0.2, position=(0.45, 0.0, 0.3)),
-        obstacles=(Box(size=(0.06, 0.08, 0.25), position=(0.45, 0.3, 0.325)),
-                   Cylinder(radius=0.04, height=0.3, position=(0.62, -0.2, 0.35)),
-                   Box(size=(0.1, 0.05, 0.15), position=(0.3, -0.28, 0.275))),
-    )
+    scene = cluttered_scene
     goal_set = build_goal_set(robot, scene, robot.nominal, n_yaw=16)
     assert len(goal_set.goals) >= 2
     return robot, scene, goal_set
