@@ -19,8 +19,8 @@ if TYPE_CHECKING:  # the world model is imported lazily: pinocchio is slow to im
     from harness.world.scene import Scene
     from harness.world.situations import Situation
 
-STATUSES = ("converged", "max_iterations", "diverged", "error", "crashed", "timeout")
-FAILED_STATUSES = frozenset({"diverged", "error", "crashed", "timeout"})
+STATUSES = ("converged", "max_iterations", "diverged", "error", "crashed", "timeout", "collision")
+FAILED_STATUSES = frozenset({"diverged", "error", "crashed", "timeout", "collision"})
 
 
 # --------------------------------------------------------------------------------------------
