@@ -138,6 +138,7 @@ class RunOutcome:
     key: str
     row: dict
     trajectory: np.ndarray | None
+    cost_history: np.ndarray | None = None  # OptimizerResult.cost_history, kept in the artifact
 
 
 @dataclass
@@ -372,7 +373,8 @@ def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
         wall_s=float(getattr(result, "wall_s", time.perf_counter() - t0)),
         collision_free=bool(result.collision_free) and status not in FAILED_STATUSES, error=error,
     )
-    return RunOutcome(spec.key, row, traj)
+    history = getattr(result, "cost_history", None)
+    return RunOutcome(spec.key, row, traj, None if history is None else np.asarray(history, dtype=float))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -435,7 +437,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
         for spec, result in executor.run(execute_run, missing(), window=executor.default_window,
                                          timeout_s=timeout_s, retries=retries):
             if isinstance(result, RunOutcome):
-                row = store.commit(result.row, result.trajectory, replace=fresh)
+                row = store.commit(result.row, result.trajectory, replace=fresh, cost_history=result.cost_history)
             else:
                 failure = result if isinstance(result, RunFailure) else RunFailure(
                     "error", f"the executor returned {type(result).__name__}, not a RunOutcome")

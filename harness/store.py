@@ -62,6 +62,7 @@ TRANSIENT_STATUSES = frozenset({"crashed", "timeout"})
 #: Statuses whose row must carry a trajectory artifact.
 _NEEDS_ARTIFACT = frozenset({"converged", "max_iterations"})
 _ARRAY_NAME = "trajectory"
+_HISTORY_NAME = "cost_history"  # optional: the optimizer's cost per iteration (OMPL progress data)
 BUSY_TIMEOUT_S = 120.0
 
 
@@ -87,27 +88,34 @@ def default_cache_dir() -> Path:
     return base / "goalset-harness"
 
 
-def trajectory_npz_bytes(trajectory: np.ndarray) -> bytes:
-    """Serialise a trajectory as ``.npz`` bytes that depend on the array only.
+def trajectory_npz_bytes(trajectory: np.ndarray, cost_history: np.ndarray | None = None) -> bytes:
+    """Serialise a trajectory (and the optimizer's cost per iteration, when it kept one) as
+    ``.npz`` bytes that depend on the arrays only.
 
     ``np.savez`` stamps the current time into the zip headers; fixing it makes the file (and its
     checksum) identical across processes, so two drivers computing the same run agree byte for byte.
     """
-    arr = np.ascontiguousarray(trajectory, dtype=np.float64)
+    arrays = {_ARRAY_NAME: np.ascontiguousarray(trajectory, dtype=np.float64)}
+    if cost_history is not None:
+        arrays[_HISTORY_NAME] = np.ascontiguousarray(cost_history, dtype=np.float64).reshape(-1)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
-        info = zipfile.ZipInfo(f"{_ARRAY_NAME}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-        with zf.open(info, "w") as f:
-            np.lib.format.write_array(f, arr, allow_pickle=False)
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with zf.open(info, "w") as f:
+                np.lib.format.write_array(f, arr, allow_pickle=False)
     return buf.getvalue()
 
 
-def _load_npz_bytes(data: bytes) -> np.ndarray:
-    """Parse artifact bytes; raises ``ValueError`` for anything but one 2-D float64 array."""
+def _load_npz_bytes(data: bytes, array: str = _ARRAY_NAME) -> np.ndarray | None:
+    """Parse artifact bytes; raises ``ValueError`` for anything but one 2-D float64 trajectory
+    (optionally beside a 1-D cost history). ``array=_HISTORY_NAME`` returns the history (or None)."""
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-            if list(npz.files) != [_ARRAY_NAME]:
-                raise ValueError(f"expected one array {_ARRAY_NAME!r}, found {npz.files}")
+            if list(npz.files) not in ([_ARRAY_NAME], [_ARRAY_NAME, _HISTORY_NAME]):
+                raise ValueError(f"expected one array {_ARRAY_NAME!r} (and {_HISTORY_NAME!r}), found {npz.files}")
+            if array == _HISTORY_NAME:
+                return npz[_HISTORY_NAME] if _HISTORY_NAME in npz.files else None
             arr = npz[_ARRAY_NAME]
     except (OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise ValueError(f"unreadable npz: {type(exc).__name__}: {exc}") from None
@@ -330,6 +338,20 @@ class Store:
             raise StoreError(f"run {key} (status {row['status']}) has no trajectory")
         return traj
 
+    def load_cost_history(self, key: str) -> np.ndarray | None:
+        """The optimizer's cost per iteration of a stored run, or ``None`` when the run has no
+        artifact or was stored without one (an optimizer that keeps none, or an older cache)."""
+        row = self._select(key)
+        if row is None or not row["artifact"]:
+            return None
+        try:
+            data = (self.directory / row["artifact"]).read_bytes()
+            if hashlib.sha256(data).hexdigest() != row["checksum"]:
+                return None  # load_trajectory sets a damaged artifact aside; here it is only absent
+            return _load_npz_bytes(data, _HISTORY_NAME)
+        except (OSError, ValueError):
+            return None
+
     def __contains__(self, key: str) -> bool:
         return self._select(key) is not None
 
@@ -344,7 +366,8 @@ class Store:
         """Store a finished run; the first row stored for a key wins (see :meth:`commit`)."""
         self.commit(row, trajectory)
 
-    def commit(self, row: dict, trajectory: np.ndarray | None, replace: bool = False) -> dict:
+    def commit(self, row: dict, trajectory: np.ndarray | None, replace: bool = False,
+               cost_history: np.ndarray | None = None) -> dict:
         """Store a finished run and return the row now in the store for its key.
 
         The artifact goes to disk (temp file, fsync, rename) inside the write transaction, before
@@ -363,7 +386,7 @@ class Store:
             raise ValueError(f"run {key}: status {row['status']!r} needs its trajectory")
         tmp = final = None
         if trajectory is not None:
-            data = trajectory_npz_bytes(trajectory)
+            data = trajectory_npz_bytes(trajectory, cost_history)
             row["artifact"] = f"artifacts/{key[:2]}/{key}.npz"
             row["checksum"] = hashlib.sha256(data).hexdigest()
             final = os.path.join(self._dir_str, row["artifact"])
