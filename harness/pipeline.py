@@ -215,7 +215,8 @@ def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executo
                                    timeout_s=suite.execution.timeout_s, retries=suite.execution.retries)
         row = rows.iloc[0]
         return {"cost": float(row["cost"]), "collision_free": bool(row["collision_free"]),
-                "status": str(row["status"]), "run_key": str(row["run_key"])}
+                "status": str(row["status"]), "run_key": str(row["run_key"]),
+                "wall_s": float(row["wall_s"])}  # evaluation records it as run_wall_s (issue 18)
 
     return run
 
