@@ -1,7 +1,38 @@
-"""Data contracts shared by the core and the plugins (DESIGN §4).
+"""Data contracts shared by the core and the plugins.
 
 Everything a plugin receives or returns is defined here, so a third-party plugin needs nothing
 else from the core. Shapes use ``n`` for the robot's degrees of freedom and ``T`` for waypoints.
+
+The plugin protocol
+-------------------
+A plugin registers a *factory* (usually the class itself) under a name. Besides the required
+members (``solve``; ``columns`` and ``compute``; ``fit`` and ``score`` or ``choose``) the core may use
+these optional members, each with the default that applies when a plugin does not define it. The
+core reads them only through the functions of this module (:func:`optimizer_warm_up`,
+:func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
+:func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`), never by probing plugins itself.
+
+==========================  =========================  =========================================
+member                      default                    meaning
+==========================  =========================  =========================================
+optimizer ``warm_up``       none                       ``factory.warm_up(robot_name)``: per-process
+                                                       set-up (imports, compiled kernels), called
+                                                       once per worker before its first run,
+                                                       outside the run's time limit
+optimizer ``n_waypoints``   ``64``                     T of the trajectories ``solve`` returns; the
+                                                       features' straight lines have as many rows
+optimizer ``version``       ``"0"``                    part of every cache key: bump it when the
+                                                       results change
+learner ``variants``        ``(None,)``                the variants a suite may ask for
+learner                     ``{}``                     ``{param: [values]}`` the core searches on
+``hyperparameter_grid``                                the validation split
+learner ``needs_outcomes``  ``False``                  ``choose`` receives rows that still hold
+                                                       the outcome columns (the oracle only)
+learner ``predicts_cost``   ``False``                  the learner's scores are cost predictions
+                                                       (Fig. 6 plots them against the true cost)
+learner ``predict_cost``    ``score``                  predicted final cost per row, read only when
+                                                       ``predicts_cost`` is true
+==========================  =========================  =========================================
 """
 
 from __future__ import annotations
@@ -22,6 +53,28 @@ if TYPE_CHECKING:  # the world model is imported lazily: pinocchio is slow to im
 STATUSES = ("converged", "max_iterations", "diverged", "error", "crashed", "timeout", "collision")
 FAILED_STATUSES = frozenset({"diverged", "error", "crashed", "timeout", "collision"})
 
+# --------------------------------------------------------------------------------------------
+# Table columns
+# --------------------------------------------------------------------------------------------
+#: Columns that identify a row of the goal table (one per situation and kept goal).
+ID_COLUMNS = ("situation_id", "split", "yaw_index", "yaw")
+#: Columns an optimizer run brings into the goal table: outcomes, never inputs. A feature plugin
+#: declaring one of these names is refused when it registers; a suite's ``features.columns`` may not
+#: name one; a learner's ``choose`` never sees them (unless it sets ``needs_outcomes``).
+OUTCOME_COLUMNS = (
+    "run_key", "situation_key", "final_yaw", "goal_q", "cost", "cost_prior", "cost_obstacle", "status",
+    "iterations", "wall_s", "collision_free", "artifact", "checksum", "error", "optimizer",
+    "optimizer_version", "init",
+)
+#: Prefixes the core fills itself: ``desc_*`` (situation descriptor), ``raw_*`` (every learner column
+#: before domain adaptation and standardisation) and ``situation_mean_*`` (paper §3.1.2).
+RESERVED_PREFIXES = ("desc_", "raw_", "situation_mean_")
+
+
+def reserved_column(name: str) -> bool:
+    """Whether ``name`` is a column the core fills (identity, outcome or a reserved prefix)."""
+    return not name or name in ID_COLUMNS or name in OUTCOME_COLUMNS or name.startswith(RESERVED_PREFIXES)
+
 
 # --------------------------------------------------------------------------------------------
 # Optimizers
@@ -32,8 +85,24 @@ class Problem:
 
     Attributes
     ----------
-    robot, scene
-        The world model (:mod:`harness.world`).
+    robot : harness.world.robot.Robot
+        The arm: ``n_dof``, ``joint_names``, joint limits ``lower`` and ``upper`` ((n,) arrays, rad),
+        ``nominal`` (its default start), ``clip(q)``; collision spheres ``sphere_link`` (the link of
+        each of the S spheres), ``sphere_center_local`` (S, 3) in the link frames and
+        ``sphere_radius`` (S,), metres; forward kinematics ``sphere_centers(q)`` (S, 3) and
+        ``sphere_jacobians(q)`` (S, 3, n), ``frame_pose(q, frame=None)`` (rotation, position; the
+        grasp frame by default), ``frame_jacobian(q, frame=None)`` (6, n) and ``link_poses(q)``;
+        ``chain`` holds the same kinematics as plain arrays for compiled kernels.
+    scene : harness.world.scene.Scene
+        ``table``, ``target`` (the bottle) and ``obstacles`` (clutter), all boxes and cylinders in the
+        robot's base frame, listed by ``primitives`` as ``table``, ``target``, ``obstacle_<i>``.
+        ``signed_distance(points, include_target=True)`` (N,) and
+        ``signed_distance_and_gradient(points, include_target=True)`` give the exact signed distance
+        to their union (negative inside); ``arrays(include_target)`` the same primitives as arrays.
+        Every primitive counts for collision; which robot links may touch the target, and when, is
+        the world model's rule, not the optimizer's: ask
+        ``harness.world.collision.CollisionChecker(robot, scene)`` (``trajectory_collision_free``,
+        ``first_collision``) rather than re-deriving it.
     start : (n,) array
         Fixed first configuration ξ[0].
     goal : (n,) array
@@ -53,8 +122,30 @@ class Problem:
 class OptimizerResult:
     """What an optimizer returns.
 
-    ``trajectory`` has shape (T, n): row 0 is the start, row T-1 the final goal configuration.
-    ``cost = cost_prior + cost_obstacle`` where ``cost_prior`` already includes the smoothness weight.
+    Attributes
+    ----------
+    trajectory : (T, n) array
+        Row 0 is ``problem.start``, row T-1 the final goal configuration; finite.
+    cost, cost_prior, cost_obstacle : float
+        The cost convention: ``cost = cost_prior + cost_obstacle``, where ``cost_prior`` (the
+        smoothness term, weight included) is positive for any trajectory that moves and
+        ``cost_obstacle`` is non-negative. ``cost`` is the number the benchmark compares across goals
+        (the paper's U), so it must be positive and comparable between the goals of one problem.
+    status : str
+        One of :data:`STATUSES`; those in :data:`FAILED_STATUSES` mark a run that produced no usable
+        trajectory. A non-finite cost or trajectory is recorded as ``diverged`` whatever the status.
+    iterations : int
+    wall_s : float
+        Time spent in ``solve``, seconds.
+    goal : (n,) array
+        The final goal configuration (``trajectory[-1]``; Goal Set CHOMP may have moved it).
+    collision_free : bool
+        Whether the final trajectory is free of collisions by the world model's rule
+        (:meth:`harness.world.collision.CollisionChecker.trajectory_collision_free`).
+    message : str
+        Free text for a human (why it stopped); kept in ``runs.csv``.
+    cost_history : array or None
+        The cost after each iteration, for plots.
     """
 
     trajectory: np.ndarray
@@ -74,10 +165,14 @@ class Optimizer(BaseEstimator):
     """Base class for optimizers (scikit-learn style: ``__init__`` only stores keyword parameters).
 
     Subclasses set ``name`` and ``version`` (part of every cache key) and implement ``solve``.
+    ``n_waypoints`` (usually a constructor parameter) is T of the returned trajectory. An optional
+    ``warm_up(robot_name)`` static method does per-process set-up (see the module docstring).
+    ``harness.checks.check_optimizer`` checks the contract on a small problem.
     """
 
     name: str = "optimizer"
     version: str = "0"
+    n_waypoints: int = 64
 
     def solve(self, problem: Problem, init: np.ndarray | None = None) -> OptimizerResult:
         raise NotImplementedError
@@ -90,7 +185,21 @@ class Optimizer(BaseEstimator):
 class FeatureContext:
     """Everything a feature may look at for one situation: never the optimizer's results.
 
-    ``straight_lines[i]`` is the (T, n) straight line from the start to ``goal_set.goals[i].q``.
+    Attributes
+    ----------
+    situation : harness.world.situations.Situation
+        ``situation_id``, ``split``, ``start`` (n,) and ``descriptor()``.
+    robot, scene
+        As in :class:`Problem`.
+    goal_set : harness.world.goalset.GoalSet
+        ``goals`` (the kept goals, each with ``q`` (n,), ``yaw`` and ``yaw_index``), ``region`` (the
+        grasp region) and ``dropped`` (goals removed by IK or collision, with reasons).
+    straight_lines : (n_goals, T, n) array
+        ``straight_lines[i]`` is the straight line from the start to ``goal_set.goals[i].q``, with
+        T the optimizer's ``n_waypoints``.
+
+    ``compute`` returns one finite value per kept goal, in ``goal_set.goals`` order, for every
+    declared column.
     """
 
     situation: "Situation"
@@ -101,7 +210,12 @@ class FeatureContext:
 
 
 class Feature(BaseEstimator):
-    """Base class for feature plugins: ``columns`` names what ``compute`` returns."""
+    """Base class for feature plugins: ``columns`` names what ``compute`` returns.
+
+    A column may not be a reserved name (:func:`reserved_column`: identity, outcome or a reserved
+    prefix); registration refuses a class declaring one. ``harness.checks.check_feature`` checks the
+    contract on a real situation.
+    """
 
     columns: tuple[str, ...] = ()
 
@@ -116,10 +230,14 @@ class Feature(BaseEstimator):
 class GoalTable:
     """Rows of (situation, goal) pairs that a learner fits on or chooses from.
 
-    ``frame`` columns: ``situation_id``, ``split``, ``yaw_index``, ``yaw``, the feature columns,
-    descriptor columns ``desc_0..`` (situation descriptor, for nearest-neighbour methods), and, on
-    training data only, ``cost``, ``status``, ``collision_free``, ``run_key``.
-    ``trajectory(run_key)`` loads a stored final trajectory (training data only).
+    ``frame`` columns: :data:`ID_COLUMNS`; the learner columns ``feature_columns`` (domain-adapted
+    and standardised with training statistics); ``raw_<column>`` for each of them, the value before
+    adaptation and standardisation (what a heuristic such as "shortest distance" ranks by); every
+    other column the feature plugins computed; descriptor columns ``desc_0..`` (the situation
+    descriptor, for nearest-neighbour methods); and, on training data only, the outcome columns
+    (:data:`OUTCOME_COLUMNS`: ``cost``, ``status``, ``collision_free``, ``run_key``, ...). At choose
+    time the rows carry no outcome column (:meth:`without_outcomes`), unless the learner sets
+    ``needs_outcomes``. ``trajectory(run_key)`` loads a stored final trajectory (training data only).
     """
 
     frame: pd.DataFrame
@@ -149,9 +267,8 @@ class GoalTable:
             yield sid, GoalTable(sub, self.feature_columns, self.trajectory, self.extras)
 
     def without_outcomes(self) -> "GoalTable":
-        """The same rows with every optimizer outcome removed (what a learner sees at test time)."""
-        hidden = [c for c in ("cost", "cost_prior", "cost_obstacle", "status", "collision_free",
-                              "iterations", "wall_s", "run_key", "artifact") if c in self.frame.columns]
+        """The same rows with every outcome column removed (what a learner sees when choosing)."""
+        hidden = [c for c in OUTCOME_COLUMNS if c in self.frame.columns]
         return GoalTable(self.frame.drop(columns=hidden), self.feature_columns, None, self.extras)
 
 
@@ -160,12 +277,15 @@ class Choice:
     """A method's decision for one situation.
 
     Either ``row`` (position in the rows passed to ``choose``) — start the optimizer from the
-    straight line to that goal — or ``init_trajectory`` (T, n): run the optimizer from it.
+    straight line to that goal — or ``init_trajectory`` (T, n): run the optimizer from it, or
+    ``probabilities`` (one per row, summing to 1): the method is a distribution over the goals and
+    is scored by its exact expected loss (the ``random`` baseline).
     """
 
     row: int | None = None
     init_trajectory: np.ndarray | None = None
     note: str = ""
+    probabilities: np.ndarray | None = None
 
 
 class Learner(BaseEstimator):
@@ -177,18 +297,30 @@ class Learner(BaseEstimator):
         ``("vanilla", "data_efficient")`` for the paper's learners, ``(None,)`` for baselines.
     needs_outcomes : bool
         True only for the oracle: ``choose`` then receives rows that still hold ``cost``.
+    predicts_cost : bool
+        True when ``predict_cost`` (by default ``score``) predicts the final cost of each row.
 
     ``hyperparameter_grid(variant)`` returns ``{param: [values...]}`` that the core searches on the
-    validation split (DESIGN §4: the core does the search, not each learner). ``score`` returns one
-    number per row, lower is better; the default ``choose`` takes the lowest score.
+    validation split (the core does the search, not each learner). ``fit`` returns ``self`` and keeps
+    its fitted state in attributes ending in ``_``. ``score`` returns one number per row, lower is
+    better; the default ``choose`` takes the lowest score. ``harness.checks.check_learner`` checks
+    the contract.
     """
 
     variants: tuple[str | None, ...] = ("vanilla", "data_efficient")
     needs_outcomes: bool = False
+    predicts_cost: bool = False
 
     @classmethod
     def hyperparameter_grid(cls, variant: str | None) -> dict[str, list[Any]]:
         return {}
+
+    @classmethod
+    def validation_criterion(cls, variant: str | None) -> str:
+        """How the core ranks the grid on validation: ``"loss_over_min"`` (mean loss over min of the
+        choices) or ``"low_cost_fit_error"`` (RMSE of ``score`` as a predicted cost on the low- and
+        medium-cost validation rows, paper Fig. 6; for cost regressors). See harness/evaluation.py."""
+        return "loss_over_min"
 
     def fit(self, table: GoalTable) -> "Learner":
         raise NotImplementedError
@@ -196,6 +328,60 @@ class Learner(BaseEstimator):
     def score(self, table: GoalTable) -> np.ndarray:
         raise NotImplementedError
 
+    def predict_cost(self, rows: GoalTable) -> np.ndarray:
+        return self.score(rows)
+
     def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
         scores = np.asarray(self.score(rows), dtype=float)
         return Choice(row=int(np.argmin(scores)))
+
+
+# --------------------------------------------------------------------------------------------
+# The optional members, read in one place (see the table in the module docstring)
+# --------------------------------------------------------------------------------------------
+def _member(obj: Any, name: str, default: Any) -> Any:
+    # A factory need not subclass the base classes above; what it does not define takes the default.
+    return getattr(obj, name, default)
+
+
+def optimizer_warm_up(factory: Callable[..., Any]) -> Callable[[str], Any] | None:
+    """The optimizer's ``warm_up(robot_name)``, or ``None`` when it has none."""
+    hook = _member(factory, "warm_up", None)
+    return hook if callable(hook) else None
+
+
+def optimizer_n_waypoints(optimizer: Any) -> int:
+    """T of the trajectories an optimizer instance returns (default 64)."""
+    return int(_member(optimizer, "n_waypoints", Optimizer.n_waypoints))
+
+
+def optimizer_version(optimizer: Any) -> str:
+    """The optimizer's version, part of every cache key (default ``"0"``)."""
+    return str(_member(optimizer, "version", Optimizer.version))
+
+
+def learner_variants(factory: Callable[..., Any]) -> tuple[str | None, ...]:
+    """The variants a learner factory offers (default ``(None,)``: a baseline)."""
+    return tuple(_member(factory, "variants", (None,)))
+
+
+def learner_grid(factory: Callable[..., Any], variant: str | None) -> dict[str, list[Any]]:
+    """The hyper-parameter grid the core searches for ``variant`` (default: none)."""
+    grid = _member(factory, "hyperparameter_grid", None)
+    return dict(grid(variant)) if callable(grid) else {}
+
+
+def needs_outcomes(learner: Any) -> bool:
+    """Whether ``choose`` receives the outcome columns (the oracle only; default False)."""
+    return bool(_member(learner, "needs_outcomes", False))
+
+
+def predicts_cost(learner: Any) -> bool:
+    """Whether the learner's :func:`predict_cost` predicts final costs (default False)."""
+    return bool(_member(learner, "predicts_cost", False))
+
+
+def predict_cost(learner: Any, rows: GoalTable) -> np.ndarray:
+    """Predicted final cost per row: ``learner.predict_cost(rows)``, or its ``score`` without one."""
+    predict = _member(learner, "predict_cost", None) or learner.score
+    return np.asarray(predict(rows), dtype=float).reshape(-1)

@@ -21,24 +21,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from harness.api import Feature, FeatureContext
+from harness.api import ID_COLUMNS, OUTCOME_COLUMNS, RESERVED_PREFIXES, Feature, FeatureContext, reserved_column
 from harness.errors import BadInputError
 
 if TYPE_CHECKING:
-    from harness.suite import FeaturesSpec
     from harness.world.goalset import GoalSet
     from harness.world.robot import Robot
     from harness.world.scene import Scene
     from harness.world.situations import Situation
 
-ID_COLUMNS = ("situation_id", "split", "yaw_index", "yaw")
-# Columns the run table brings in when the pipeline joins it: a feature may not shadow them.
-OUTCOME_COLUMNS = (
-    "run_key", "situation_key", "final_yaw", "goal_q", "cost", "cost_prior", "cost_obstacle", "status",
-    "iterations", "wall_s", "collision_free", "artifact", "checksum", "error", "optimizer",
-    "optimizer_version", "init",
-)
-RESERVED_PREFIXES = ("desc_", "raw_", "situation_mean_")
 
 # Paper §3.1.2: the features whose scale differs most between scenes.
 NORMALISED_COLUMNS = ("start_goal_distance", "straight_line_obstacle_cost")
@@ -90,15 +81,6 @@ def straight_lines(start: np.ndarray, goals: np.ndarray, n_waypoints: int) -> np
 # ---------------------------------------------------------------------------------------------
 # Feature plugins
 # ---------------------------------------------------------------------------------------------
-def feature_plugins_from_spec(spec: "FeaturesSpec", plugins) -> list[tuple[str, Feature]]:
-    """Instantiate the feature plugins a suite names (``features.plugins``), in order.
-
-    ``plugins`` is a :class:`harness.plugins.PluginManager`; an unknown name raises its
-    :class:`~harness.errors.UnknownPluginError` listing the known ones.
-    """
-    return [(ref.plugin, plugins.create("features", ref.plugin, **ref.params)) for ref in spec.plugins]
-
-
 def plugin_columns(feature_plugins: Sequence[tuple[str, Feature]]) -> list[str]:
     """Every column the plugins declare, in order; a name declared twice is an error."""
     owner: dict[str, str] = {}
@@ -118,12 +100,15 @@ def plugin_columns(feature_plugins: Sequence[tuple[str, Feature]]) -> list[str]:
     return list(owner)
 
 
+def reserved_column_message(plugin: str, col: str) -> str:
+    return (f"feature plugin {plugin!r} declares column {col!r}, a name the harness reserves "
+            f"(identity columns {', '.join(ID_COLUMNS)}; outcome columns {', '.join(OUTCOME_COLUMNS)}; "
+            f"the prefixes {', '.join(RESERVED_PREFIXES)}): outcomes can never be features")
+
+
 def _check_column_name(plugin: str, col: str) -> None:
-    if not col or col in ID_COLUMNS or col in OUTCOME_COLUMNS or col.startswith(RESERVED_PREFIXES):
-        raise BadInputError(
-            f"feature plugin {plugin!r} declares column {col!r}, a name the harness reserves "
-            f"({', '.join(ID_COLUMNS + OUTCOME_COLUMNS)} and the prefixes {', '.join(RESERVED_PREFIXES)})"
-        )
+    if reserved_column(col):
+        raise BadInputError(reserved_column_message(plugin, col))
 
 
 def _checked_values(plugin: str, col: str, values: Mapping, n_goals: int, situation_id: str,
@@ -291,9 +276,17 @@ def domain_adapt(
         ``columns`` followed by the appended situation-mean columns.
     """
     columns = list(columns)
+    outcomes = [c for c in columns if reserved_column(c)]
+    if outcomes:
+        # the table may hold the experience's outcomes; a learner column named like one would
+        # overwrite it (and standardise the cost every score is computed from)
+        raise BadInputError(
+            f"column(s) {', '.join(map(repr, outcomes))} cannot be learner columns: identity and outcome "
+            f"columns ({', '.join(OUTCOME_COLUMNS)}) are never features"
+        )
     missing = [c for c in columns if c not in frame.columns]
     if missing:
-        available = [c for c in frame.columns if c not in ID_COLUMNS and not c.startswith(RESERVED_PREFIXES)]
+        available = [c for c in frame.columns if not reserved_column(c)]
         raise BadInputError(
             f"feature column(s) {', '.join(map(repr, missing))} not in the feature table; "
             f"available columns: {', '.join(available) or '(none)'}"
