@@ -62,8 +62,8 @@ class RunFailure:
     attempts: int = 1
 
 
-class ExecutorError(RuntimeError):
-    """The executor itself cannot work (workers die on start-up, the scheduler is unreachable)."""
+# The executor itself cannot work: a HarnessError (exit 2), defined with the others.
+from harness.errors import ExecutorError  # noqa: E402,F401  (re-exported: harness.executors.ExecutorError)
 
 
 class RunTimeout(BaseException):

@@ -29,6 +29,8 @@ from typing import Any, Mapping
 
 import click
 
+from harness.errors import EXIT_BAD_INPUT, EXIT_OK, EXIT_REGRESSION, BadInputError
+
 
 @dataclass(frozen=True)
 class Metric:
@@ -139,7 +141,7 @@ class CompareReport:
 
     @property
     def exit_code(self) -> int:
-        return 1 if self.regressed else 0
+        return EXIT_REGRESSION if self.regressed else EXIT_OK
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -241,8 +243,8 @@ def compare_leaderboards(base: Mapping[str, Any], new: Mapping[str, Any],
 # --------------------------------------------------------------------------------------------
 # Command
 # --------------------------------------------------------------------------------------------
-class InputError(Exception):
-    """An input file is unreadable or not a leaderboard (exit 2)."""
+# An input file is unreadable or not a leaderboard: the harness's own bad-input error (exit 2).
+InputError = BadInputError
 
 
 def load_leaderboard(path: str | Path) -> dict:
@@ -301,7 +303,7 @@ def compare_command(ctx, base, new, tolerances, fmt):
         report = compare_leaderboards(base_board, new_board, dict(tolerances))
     except (InputError, ValueError) as exc:
         click.echo(f"error: {exc}", err=True)
-        ctx.exit(2)
+        ctx.exit(EXIT_BAD_INPUT)
     if fmt == "json":
         click.echo(json.dumps(report.to_dict(), indent=2))
     elif fmt == "md":
