@@ -10,6 +10,11 @@ per-link margin contain the link's hull (the margin is the largest distance of a
 the spheres, measured on the hull's vertices and dense surface samples, plus 2 mm). A link whose
 grown spheres clear every primitive (exact SDF) or every sphere of another link cannot touch it, so
 fcl's narrow phase only sees pairs that can.
+
+Allowed contact (:mod:`harness.world.contact`): queries take ``allow_target_contact`` — per
+configuration, whether the robot's ``allowed_target_contact`` links (hand, fingers) may touch the
+target there. A goal configuration allows it; a trajectory allows it during its final approach only
+(:meth:`CollisionChecker.trajectory_collision_free`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import itertools
 import fcl
 import numpy as np
 
+from harness.world.contact import DEFAULT_APPROACH_FRACTION, in_approach
 from harness.world.meshes import link_hulls
 from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf, primitives_to_arrays
 
@@ -77,6 +83,7 @@ class RobotGeometry:
         self.sphere_local = robot.sphere_center_local[keep]
         self.sphere_bound = robot.sphere_radius[keep] + _sphere_margins(robot)[self.sphere_link]
         self.link_start = np.searchsorted(self.sphere_link, np.arange(len(self.links)))
+        self.allowed_links = np.array([l in set(robot.allowed_target_contact) for l in self.links], dtype=bool)
         ignore = robot.self_collision_ignore
         self.self_pairs = [
             (i, j) for i, j in itertools.combinations(range(len(self.links)), 2)
@@ -172,8 +179,11 @@ class CollisionChecker:
         out[self._prim_order] = d
         return out
 
-    def _broad(self, Q, include_target: bool, self_collision: bool):
-        """Link poses and candidate pairs for rows of Q: scene (P,T,L) and self (T,pairs)."""
+    def _broad(self, Q, include_target: bool, self_collision: bool, allow_target_contact=False):
+        """Link poses and candidate pairs for rows of Q: scene (P,T,L) and self (T,pairs).
+
+        ``allow_target_contact`` (bool, or (T,) bool per row): rows where the allowed links' contact
+        with the target is no collision, so those pairs are never candidates."""
         g = self.geometry
         R, P = g.poses(Q)
         centers = g.sphere_centers(R, P)                                  # (T,S,3)
@@ -182,6 +192,9 @@ class CollisionChecker:
         near_scene = np.minimum.reduceat(clear, g.link_start, axis=2) <= 0.0      # (P,T,L)
         if not include_target:
             near_scene[self._target] = False
+        allow = np.broadcast_to(np.asarray(allow_target_contact, dtype=bool), (T,))
+        if allow.any() and g.allowed_links.any():
+            near_scene[self._target][np.ix_(allow, g.allowed_links)] = False
         near_self = np.zeros((T, len(self._pairs)), dtype=bool)
         if self_collision and len(self._si):
             diff = centers[:, self._si] - centers[:, self._sj]
@@ -213,9 +226,10 @@ class CollisionChecker:
         return hits, self_hits
 
     # --------------------------------------------------------------------- queries
-    def colliding_objects(self, q) -> list[str]:
-        """Names of the scene primitives (``table``, ``target``, ``obstacle_i``) any link touches."""
-        R, P, ns, nself = self._broad(q, True, False)
+    def colliding_objects(self, q, allow_target_contact: bool = False) -> list[str]:
+        """Names of the scene primitives (``table``, ``target``, ``obstacle_i``) any link touches
+        (the allowed links' contact with the target left out if ``allow_target_contact``)."""
+        R, P, ns, nself = self._broad(q, True, False, allow_target_contact)
         hits, _ = self._narrow(R[0], P[0], ns[:, 0], nself[0], first=False)
         return [self.names[k] for k in sorted(hits)]
 
@@ -224,23 +238,30 @@ class CollisionChecker:
         R, P, ns, nself = self._broad(q, True, True)
         return self._narrow(R[0], P[0], np.zeros_like(ns[:, 0]), nself[0], first=False)[1]
 
-    def in_collision(self, q, include_target: bool = True, self_collision: bool = True) -> bool:
-        """True if any link touches the scene (the target only if ``include_target``) or, with
-        ``self_collision``, a non-ignored pair of links touch."""
-        return self.first_collision(np.atleast_2d(q), include_target, self_collision) == 0
+    def in_collision(self, q, include_target: bool = True, self_collision: bool = True,
+                     allow_target_contact: bool = False) -> bool:
+        """True if any link touches the scene (the target only if ``include_target``; not by the
+        allowed links if ``allow_target_contact``, as at a goal) or, with ``self_collision``, a
+        non-ignored pair of links touch."""
+        return self.first_collision(np.atleast_2d(q), include_target, self_collision, allow_target_contact) == 0
 
-    def first_collision(self, configurations, include_target: bool = True, self_collision: bool = True) -> int:
-        """Index of the first colliding row of ``configurations`` (T,n), or -1 if none collides."""
-        R, P, ns, nself = self._broad(configurations, include_target, self_collision)
+    def first_collision(self, configurations, include_target: bool = True, self_collision: bool = True,
+                        allow_target_contact=False) -> int:
+        """Index of the first colliding row of ``configurations`` (T,n), or -1 if none collides.
+        ``allow_target_contact``: bool or (T,) bool, the rows where the allowed links may touch the
+        target."""
+        R, P, ns, nself = self._broad(configurations, include_target, self_collision, allow_target_contact)
         for t in np.nonzero(ns.any(axis=(0, 2)) | nself.any(axis=1))[0]:
             hits, self_hits = self._narrow(R[t], P[t], ns[:, t], nself[t], first=True)
             if hits or self_hits:
                 return int(t)
         return -1
 
-    def links_colliding_objects(self, link_poses: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[str]:
+    def links_colliding_objects(self, link_poses: dict[str, tuple[np.ndarray, np.ndarray]],
+                                allow_target_contact: bool = False) -> list[str]:
         """Scene primitives touched by some of the links placed at given world poses (R, p), e.g.
-        the hand at a grasp pose before any IK is solved."""
+        the hand at a grasp pose before any IK is solved (the allowed links' contact with the
+        target left out if ``allow_target_contact``)."""
         g = self.geometry
         ks = [g.links.index(link) for link in link_poses]
         R = np.array([np.asarray(v[0], dtype=float) for v in link_poses.values()])
@@ -252,7 +273,8 @@ class CollisionChecker:
         near = self._prim_distances(pts) - g.sphere_bound[idx] <= 0.0          # (prims, spheres)
         hits: set[int] = set()
         for i, k in enumerate(ks):
-            cand = [j for j in np.nonzero(near[:, owner == i].any(axis=1))[0] if j not in hits]
+            cand = [j for j in np.nonzero(near[:, owner == i].any(axis=1))[0] if j not in hits
+                    and not (allow_target_contact and j == self._target and g.allowed_links[k])]
             if not cand:
                 continue
             g.objects[k].setTransform(fcl.Transform(R[i], P[i]))
@@ -260,10 +282,33 @@ class CollisionChecker:
         return [self.names[j] for j in sorted(hits)]
 
     def trajectory_collision_free(self, trajectory, max_step: float = 0.02, include_target: bool = True,
-                                  self_collision: bool = True) -> bool:
+                                  self_collision: bool = True,
+                                  approach_fraction: float | None = DEFAULT_APPROACH_FRACTION) -> bool:
         """True if the piecewise-linear joint path through ``trajectory`` (T,n) is collision free,
-        checked at configurations no more than ``max_step`` rad apart in any joint."""
-        return self.first_collision(densify(trajectory, max_step), include_target, self_collision) < 0
+        checked at configurations no more than ``max_step`` rad apart in any joint.
+
+        The allowed links may touch the target during the final ``approach_fraction`` of the
+        trajectory's normalised time (:mod:`harness.world.contact`); ``None`` allows it nowhere."""
+        return self.trajectory_first_contact(trajectory, max_step, include_target, self_collision,
+                                             approach_fraction)[0] is None
+
+    def trajectory_first_contact(self, trajectory, max_step: float = 0.02, include_target: bool = True,
+                                 self_collision: bool = True,
+                                 approach_fraction: float | None = DEFAULT_APPROACH_FRACTION
+                                 ) -> tuple[float | None, list[str]]:
+        """The first forbidden contact along ``trajectory`` (see :meth:`trajectory_collision_free`):
+        its normalised time τ and what it touches (scene primitive names, ``self:a/b`` for link
+        pairs), or ``(None, [])`` if the path is collision free."""
+        dense, tau = densify(trajectory, max_step, return_times=True)
+        allow = False if approach_fraction is None else in_approach(tau, approach_fraction)
+        row = self.first_collision(dense, include_target, self_collision, allow)
+        if row < 0:
+            return None, []
+        allow_row = bool(np.broadcast_to(allow, tau.shape)[row])
+        what = [n for n in self.colliding_objects(dense[row], allow_row) if include_target or n != "target"]
+        if self_collision:
+            what += [f"self:{a}/{b}" for a, b in self.self_collisions(dense[row])]
+        return float(tau[row]), what
 
     def min_distance(self, q, include_target: bool = True) -> float:
         """Smallest signed distance between any link hull and any scene primitive, m
@@ -281,16 +326,25 @@ class CollisionChecker:
         return float(best)
 
 
-def densify(trajectory, max_step: float) -> np.ndarray:
+def densify(trajectory, max_step: float, return_times: bool = False):
     """Waypoints of ``trajectory`` (T,n) with linear interpolation so consecutive rows differ by
-    at most ``max_step`` in every joint (the original rows are kept)."""
+    at most ``max_step`` in every joint (the original rows are kept). With ``return_times`` also
+    each row's normalised time τ ∈ [0, 1] (waypoint t of T at t / (T - 1), interpolated rows
+    between)."""
     traj = np.atleast_2d(np.asarray(trajectory, dtype=float))
     if max_step <= 0:
         raise ValueError("max_step must be positive")
+    n_seg = max(len(traj) - 1, 1)
     rows = [traj[:1]]
-    for a, b in itertools.pairwise(traj):
+    times = [np.zeros(1)]
+    for k, (a, b) in enumerate(itertools.pairwise(traj)):
         m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
         t = np.arange(1, m)[:, None] / m
         rows.append(a + t * (b - a))
         rows.append(b[None])            # exactly, not a + 1·(b - a)
-    return np.vstack(rows)
+        times.append((k + np.arange(1, m + 1) / m) / n_seg)
+    dense = np.vstack(rows)
+    if return_times:
+        tau = np.concatenate(times) if len(traj) > 1 else np.ones(1)
+        return dense, tau
+    return dense

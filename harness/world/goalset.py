@@ -12,7 +12,8 @@ h(ξ[n]) = 0). The grasp frame sits on the bottle axis at the grasp height, its 
 The region's residual is h(q) = [p(q) - c; z(q)·e_z; y(q)·e_z] ∈ R^5, zero exactly on the region.
 Each sample's goal configuration comes from damped least-squares IK (:mod:`harness.world.ik`)
 with deterministic restarts; goals that are unreachable or collide (python-fcl) are dropped with
-the reason recorded.
+the reason recorded. At a goal the links that close around the bottle may touch it
+(:mod:`harness.world.contact`); every other contact drops the goal.
 """
 
 from __future__ import annotations
@@ -130,9 +131,10 @@ def _reason_of(hit: list[str]) -> str:
 
 
 def _collision_reason(checker: CollisionChecker, q) -> str | None:
-    if not checker.in_collision(q):
+    # a goal: the hand and fingers may touch the target they grasp (harness.world.contact)
+    if not checker.in_collision(q, allow_target_contact=True):
         return None
-    hit = checker.colliding_objects(q)
+    hit = checker.colliding_objects(q, allow_target_contact=True)
     if hit:
         return _reason_of(hit)
     if checker.self_collisions(q):
@@ -192,7 +194,7 @@ def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker, yaw:
         R, p = region.pose(yaw, flip=flip)
         if not geo.within_reach(R, p):
             continue
-        hit = checker.links_colliding_objects(geo.link_poses(R, p))
+        hit = checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
         if hit:
             reason = reason or _reason_of(hit)
             continue

@@ -112,6 +112,11 @@ class Robot:
                 tuple(sorted(p)) for p in (spec.get("self_collision_ignore") or [])
             )
             self.collision_links: tuple[str, ...] = tuple(spec["collision_links"])
+            # links that may touch the grasped target during the approach (harness.world.contact)
+            self.allowed_target_contact: tuple[str, ...] = tuple(spec.get("allowed_target_contact") or ())
+            unknown = [link for link in self.allowed_target_contact if link not in self.collision_links]
+            if unknown:
+                raise BadInputError(f"{source}: allowed_target_contact names links that are not collision links: {unknown}")
         except KeyError as exc:
             raise BadInputError(f"{source}: robot data file lacks the key {exc.args[0]!r}") from None
         self.spec = spec

@@ -83,9 +83,16 @@ class Chomp(Optimizer):
         runs). 1.0 gives plain fixed-step CHOMP.
     include_target : bool, default=True
         Whether the target bottle is an obstacle of f_obs (the hand must not sweep through it).
+    target_approach_fraction : float, default=0.2
+        a of the allowed-contact rule (:mod:`harness.world.contact`): during the last a of the
+        trajectory's normalised time the target's cost on the links that close around it (the
+        robot file's ``allowed_target_contact``) fades linearly to zero at the goal, and their
+        contact with it is not a collision. Every other link always pays for the target.
     collision_check_step : float, default=0.02
         Joint-space step of the densely interpolated final trajectory checked with python-fcl, rad
-        (:meth:`CollisionChecker.trajectory_collision_free` default).
+        (:meth:`CollisionChecker.trajectory_collision_free` default). A final trajectory with a
+        forbidden contact (anything but the allowed links touching the target during the approach)
+        gets ``status="collision"``, a failed status, with what it touched in ``message``.
     backend : {"numba", "reference"}, default="numba"
         Which implementation of f_obs and its gradient to use (identical results).
     fused : bool, default=True
@@ -126,6 +133,7 @@ class Chomp(Optimizer):
         convergence_tolerance: float = 1e-3,
         learning_rate_decay: float = 0.5,
         include_target: bool = True,
+        target_approach_fraction: float = 0.2,
         collision_check_step: float = 0.02,
         backend: str = "numba",
         fused: bool = True,
@@ -140,6 +148,7 @@ class Chomp(Optimizer):
         self.convergence_tolerance = convergence_tolerance
         self.learning_rate_decay = learning_rate_decay
         self.include_target = include_target
+        self.target_approach_fraction = target_approach_fraction
         self.collision_check_step = collision_check_step
         self.backend = backend
         self.fused = fused
@@ -209,16 +218,23 @@ class Chomp(Optimizer):
             run = self.descend(problem, xi0)
             traj = run.trajectory
             collision_free = False
+            status, message = run.status, run.message
             if run.status == "diverged":
                 cost = prior = obstacle = float("nan")
             else:
                 cost, prior, obstacle = run.cost, run.cost_prior, run.cost_obstacle
                 checker = _collision_checker(problem.robot, problem.scene)
-                collision_free = bool(checker.trajectory_collision_free(traj, self.collision_check_step))
+                tau, touched = checker.trajectory_first_contact(
+                    traj, self.collision_check_step, approach_fraction=self.target_approach_fraction)
+                collision_free = tau is None
+                if not collision_free and status != "error":
+                    status = "collision"
+                    message = "; ".join(m for m in (
+                        message, f"final trajectory touches {', '.join(touched) or 'something'} at τ = {tau:.3f}") if m)
             return OptimizerResult(
                 trajectory=traj, cost=cost, cost_prior=prior, cost_obstacle=obstacle,
-                status=run.status, iterations=run.iterations, wall_s=time.perf_counter() - t0,
-                goal=traj[-1].copy(), collision_free=collision_free, message=run.message,
+                status=status, iterations=run.iterations, wall_s=time.perf_counter() - t0,
+                goal=traj[-1].copy(), collision_free=collision_free, message=message,
                 cost_history=run.cost_history,
             )
         except Exception as exc:  # noqa: BLE001 - a failed run is a recorded outcome, not a crashed suite

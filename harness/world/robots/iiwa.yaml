@@ -13,6 +13,9 @@ extra_frames:
   rpy: [0.0, 0.0, 0.0]
 grasp_frame: iiwa_grasptarget
 nominal: [0.0, -0.2, 0.0, -2.0, 0.0, 1.2, 0.0]
+# no hand: the flange link carries the virtual grasp point, so it is the link allowed to touch the
+# grasped object during the final approach (harness/world/contact.py)
+allowed_target_contact: [lbr_iiwa_link_7]
 collision_links: [lbr_iiwa_link_0, lbr_iiwa_link_1, lbr_iiwa_link_2, lbr_iiwa_link_3, lbr_iiwa_link_4, lbr_iiwa_link_5,
   lbr_iiwa_link_6, lbr_iiwa_link_7]
 sphere_budget: {lbr_iiwa_link_0: 5, lbr_iiwa_link_1: 6, lbr_iiwa_link_2: 6, lbr_iiwa_link_3: 6, lbr_iiwa_link_4: 6,

@@ -7,6 +7,9 @@ urdf: franka_panda/panda.urdf
 locked_joints: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
 grasp_frame: panda_grasptarget
 nominal: [0.0, -0.5, 0.0, -2.2, 0.0, 1.8, 0.785]
+# links that close around the grasped object: no target cost or collision during the final approach
+# (harness/world/contact.py)
+allowed_target_contact: [panda_hand, panda_leftfinger, panda_rightfinger]
 collision_links: [panda_link0, panda_link1, panda_link2, panda_link3, panda_link4, panda_link5, panda_link6, panda_link7,
   panda_hand, panda_leftfinger, panda_rightfinger]
 sphere_budget: {panda_link0: 4, panda_link1: 6, panda_link2: 6, panda_link3: 6, panda_link4: 6, panda_link5: 8,
