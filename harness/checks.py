@@ -139,6 +139,10 @@ def _same_choice(a: Choice, b: Choice) -> bool:
         return False
     if (a.init_trajectory is None) != (b.init_trajectory is None):
         return False
+    if (a.probabilities is None) != (b.probabilities is None):
+        return False
+    if a.probabilities is not None and not np.array_equal(a.probabilities, b.probabilities):
+        return False
     return a.init_trajectory is None or np.array_equal(a.init_trajectory, b.init_trajectory)
 
 
@@ -184,9 +188,13 @@ def _run_choices(est: Learner, rows: list[GoalTable], seed: int, where: str):
         choice = _call(where, "choose", _HIDDEN_HINT, est.choose, sub, np.random.default_rng([seed, i]))
         if not isinstance(choice, Choice):
             _fail(where, f"choose must return harness.api.Choice, got {type(choice).__name__}")
-        if (choice.row is None) == (choice.init_trajectory is None):
-            _fail(where, "a Choice sets exactly one of row and init_trajectory")
-        if choice.row is not None:
+        if sum(x is not None for x in (choice.row, choice.init_trajectory, choice.probabilities)) != 1:
+            _fail(where, "a Choice sets exactly one of row, init_trajectory and probabilities")
+        if choice.probabilities is not None:
+            p = np.asarray(choice.probabilities, dtype=float)
+            if p.shape != (n,) or not np.isfinite(p).all() or (p < 0).any() or not np.isclose(p.sum(), 1.0):
+                _fail(where, f"Choice.probabilities must be {n} non-negative numbers summing to 1")
+        elif choice.row is not None:
             if not isinstance(choice.row, (int, np.integer)) or isinstance(choice.row, bool):
                 _fail(where, f"Choice.row must be an int, got {type(choice.row).__name__}")
             if not 0 <= choice.row < n:

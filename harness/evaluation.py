@@ -4,22 +4,39 @@ Per test situation the metric is the paper's loss over the minimum (§4.3, Fig. 
 
     loss = 100 · (U_chosen − U_min) / U_min,
 
-with ``U_min`` the best final cost over every goal of that situation (the optimizer started from the
-straight line to each goal). A method either names a row (a goal: its cost is looked up in the
+with ``U_min`` the best final cost over the *usable* goals of that situation (the optimizer started
+from the straight line to each goal): a run is usable when its status is not in
+:data:`harness.api.FAILED_STATUSES` (``collision`` is one), its cost is finite and, when the table has
+the column, ``collision_free`` is true (issue 14 item 2: a collision is a failure). A method either names a row (a goal: its cost is looked up in the
 experience table) or hands back an initial trajectory, which a :data:`Runner` optimises in the
 test situation (the nearest-neighbour baseline, §4.1); such a run may beat ``U_min`` and its
 negative loss is reported as it is.
 
 Failures are never dropped silently:
 
-* a chosen run whose status is in :data:`harness.api.FAILED_STATUSES` (or whose cost is not finite)
-  is scored as the situation's *worst* successful goal and flagged (``failed``);
-* a situation in which every goal's run failed has no ``U_min``: it is kept in the choices table
-  with ``excluded=True`` and counted, but it cannot enter the mean.
+* a chosen run that is not usable (failed status, non-finite cost, or a colliding final trajectory)
+  is scored as the situation's *worst* usable (collision-free) goal and flagged (``failed``, with a
+  note saying why);
+* a situation without a usable run has no ``U_min``: it is kept in the choices table with
+  ``excluded=True`` and counted (per experiment: ``excluded_no_collision_free``), but it cannot enter
+  the mean;
+* a choice that is a distribution over the rows (``Choice.probabilities``, the ``random`` baseline)
+  is scored by its exact expected loss, ``Σ_i p_i · loss_i`` (each unusable row counting as the
+  worst usable goal); its ``chosen_yaw_index`` is :data:`EXPECTATION`.
 
-The validation search (issue 7 item 2) lives here, not in the learners: every combination of the
-learner's declared grid is fitted on train and scored by its mean loss over min on validation; the
-best (ties: the first in grid order) is refitted on train and used on test. The validation
+The validation search (issue 7 item 2, issue 15 item 3) lives here, not in the learners: every
+combination of the learner's declared grid (``Learner.hyperparameter_grid``) is fitted on train and
+scored on validation by the learner's declared criterion (``Learner.validation_criterion``):
+
+* ``"loss_over_min"`` (the default) — mean loss over min of its choices on validation;
+* ``"low_cost_fit_error"`` (the data-efficient regressors, paper Fig. 6 right) — root-mean-square
+  error of the predicted cost (``score``) against the actual cost on the low- and medium-cost
+  validation examples: the usable validation rows whose cost is at most the
+  :data:`LOW_MEDIUM_QUANTILE` (2/3) quantile of all usable validation costs (the cheapest two
+  thirds; the expensive third is what truncation deliberately stops fitting).
+
+The lowest criterion value wins (ties: the first in grid order); it is refitted on train and used
+on test. Every combination's curve entry records both numbers. The validation
 situations are prepared once per experiment and a chosen row is scored from arrays, without
 building a choices table per combination (the same numbers as :func:`choose_all` and
 :func:`mean_loss`).
@@ -50,9 +67,14 @@ log = logging.getLogger("harness.evaluation")
 CHOICE_COLUMNS = (
     "situation_id", "chosen_yaw_index", "chosen_cost", "min_cost", "loss_over_min_pct", "best",
     "collision_free", "status", "failed", "excluded", "choose_ms", "run_wall_s", "run_key", "note",
+    "situation_key", "replication",
 )
 GOAL_COUNT_COLUMNS = ("method", "variant", "n_goals", "predicted_min_cost", "true_min_cost", "n_situations")
 TRAJECTORY_INIT = -1  # chosen_yaw_index of a choice that is a trajectory, not a goal
+EXPECTATION = -2  # chosen_yaw_index of a choice scored as an expectation over the goals
+LOW_MEDIUM_QUANTILE = 2.0 / 3.0  # "low and medium cost" validation examples (paper Fig. 6 right)
+CRITERIA = ("loss_over_min", "low_cost_fit_error")
+NO_USABLE_RUN = "no collision-free run"  # start of the note of such an excluded situation
 
 
 # --------------------------------------------------------------------------------------------
@@ -79,9 +101,13 @@ def situation_rng(seed: int, situation_id: str, *extra: int) -> np.random.Genera
 
 
 def _successful(frame: pd.DataFrame) -> np.ndarray:
+    """Usable runs: not failed, finite cost, and collision-free when the table says."""
     status = frame["status"].astype(str).to_numpy()
     cost = frame["cost"].to_numpy(dtype=float)
-    return ~np.isin(status, list(FAILED_STATUSES)) & np.isfinite(cost)
+    ok = ~np.isin(status, list(FAILED_STATUSES)) & np.isfinite(cost)
+    if "collision_free" in frame.columns:
+        ok &= np.array([as_bool(v) for v in frame["collision_free"]], dtype=bool)
+    return ok
 
 
 def as_bool(value: Any) -> bool:
@@ -98,17 +124,18 @@ def _result_row(situation_id: str, **values: Any) -> dict[str, Any]:
         "situation_id": situation_id, "chosen_yaw_index": TRAJECTORY_INIT, "chosen_cost": np.nan,
         "min_cost": np.nan, "loss_over_min_pct": np.nan, "best": False, "collision_free": False,
         "status": "", "failed": False, "excluded": False, "choose_ms": np.nan, "run_wall_s": np.nan,
-        "run_key": "", "note": "",
+        "run_key": "", "note": "", "situation_key": "", "replication": 0,
     }
     row.update(values)
     return row
 
 
 def exclusion_reason(frame: pd.DataFrame) -> str | None:
-    """Why a situation cannot be scored (no successful goal, or a non-positive minimum), else None."""
+    """Why a situation cannot be scored (no usable goal, or a non-positive minimum), else None."""
     ok = _successful(frame)
     if not ok.any():
-        return f"every goal's run failed ({len(frame)} goals): no minimum cost, excluded from the metric"
+        return (f"{NO_USABLE_RUN}: every goal's run failed or collides ({len(frame)} goals): no minimum "
+                "cost, excluded from the metric")
     best = float(frame["cost"].to_numpy(dtype=float)[ok].min())
     if best <= 0.0:
         return f"minimum cost {best!r} is not positive: loss over min undefined, excluded from the metric"
@@ -120,13 +147,16 @@ def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner:
 
     Returns one row of the choices table (:data:`CHOICE_COLUMNS` without ``choose_ms``).
     """
+    key = _situation_key(frame)
     reason = exclusion_reason(frame)
     if reason is not None:
-        return _result_row(situation_id, excluded=True, note=reason)
+        return _result_row(situation_id, excluded=True, note=reason, situation_key=key)
     ok = _successful(frame)
     costs = frame["cost"].to_numpy(dtype=float)
     min_cost, worst = float(costs[ok].min()), float(costs[ok].max())
 
+    if choice.probabilities is not None:
+        return _expected_row(situation_id, frame, choice, ok, costs, min_cost, worst, key)
     if choice.row is not None:
         r = int(choice.row)
         if not 0 <= r < len(frame):
@@ -150,21 +180,52 @@ def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner:
         wall = float(out.get("wall_s", np.nan))
         run_key = str(out.get("run_key", ""))
     else:
-        raise ValueError(f"{situation_id}: a Choice needs either row or init_trajectory")
+        raise ValueError(f"{situation_id}: a Choice needs either row, init_trajectory or probabilities")
 
     failed = status in FAILED_STATUSES or not np.isfinite(cost)
+    colliding = not failed and "collision_free" in frame.columns and not collision_free
     note = choice.note
-    if failed:
-        # A failed run is the worst outcome a method can pick; score it as the worst real goal.
-        note = "; ".join(x for x in (note, f"chosen run failed ({status}): scored as the worst goal") if x)
+    if failed or colliding:
+        # A failed or colliding run is the worst outcome a method can pick: score it as the worst
+        # collision-free goal (issue 14 item 2).
+        why = f"chosen run failed ({status})" if failed else "chosen run collides"
+        note = "; ".join(x for x in (note, f"{why}: scored as the worst collision-free goal") if x)
         loss = loss_over_min_pct(worst, min_cost)
         collision_free = False  # a failed run is not a usable result, whatever its last waypoints did
+        failed = True
     else:
         loss = loss_over_min_pct(cost, min_cost)
     return _result_row(
         situation_id, chosen_yaw_index=yaw_index, chosen_cost=cost, min_cost=min_cost,
         loss_over_min_pct=loss, best=bool(not failed and cost <= min_cost), collision_free=collision_free,
-        status=status, failed=failed, run_wall_s=wall, run_key=run_key, note=note,
+        status=status, failed=failed, run_wall_s=wall, run_key=run_key, note=note, situation_key=key,
+    )
+
+
+def _situation_key(frame: pd.DataFrame) -> str:
+    """The situation's content key (``Situation.key()``) when the table carries it, else ``""``."""
+    if "situation_key" not in frame.columns or not len(frame):
+        return ""
+    return str(frame["situation_key"].iloc[0])
+
+
+def _expected_row(situation_id: str, frame: pd.DataFrame, choice: Choice, ok: np.ndarray, costs: np.ndarray,
+                  min_cost: float, worst: float, key: str) -> dict:
+    """Score a distribution over the rows by its exact expectation (each unusable row: the worst goal)."""
+    p = np.asarray(choice.probabilities, dtype=float).reshape(-1)
+    if p.shape != (len(frame),) or not np.isfinite(p).all() or (p < 0).any() or not np.isclose(p.sum(), 1.0):
+        raise ValueError(f"{situation_id}: Choice.probabilities must be {len(frame)} non-negative numbers "
+                         f"summing to 1, got {p!r}")
+    scored = np.where(ok, costs, worst)
+    expected_cost = float(p @ scored)
+    free = frame["collision_free"].map(as_bool).to_numpy(dtype=float) if "collision_free" in frame else ok
+    return _result_row(
+        situation_id, chosen_yaw_index=EXPECTATION, chosen_cost=expected_cost, min_cost=min_cost,
+        loss_over_min_pct=loss_over_min_pct(expected_cost, min_cost),
+        # the flags become probabilities: of choosing a best goal, of choosing a collision-free run
+        best=float(p @ (ok & (costs <= min_cost))), collision_free=float(p @ np.where(ok, free, 0.0)),
+        status="expectation", failed=False, note=choice.note, situation_key=key,
+        run_wall_s=float(p @ frame["wall_s"].to_numpy(dtype=float)) if "wall_s" in frame else np.nan,
     )
 
 
@@ -197,13 +258,21 @@ class MethodResult:
 
 @dataclass
 class ExperimentResult:
-    """Every method of one suite experiment; ``goal_count_curve`` has :data:`GOAL_COUNT_COLUMNS`."""
+    """Every method of one suite experiment; ``goal_count_curve`` has :data:`GOAL_COUNT_COLUMNS`.
+
+    ``excluded_no_collision_free`` counts the test situations without a usable (collision-free,
+    non-failed) run. With replications (issue 15 item 2) the result is the pooled one (every
+    method's choices concatenated, a ``replication`` column telling them apart) and
+    ``replications`` holds each replication's own result, in order.
+    """
 
     name: str
     similarity: float | None
     methods: list[MethodResult]
     goal_count_curve: pd.DataFrame | None = None
     notes: list[str] = field(default_factory=list)
+    excluded_no_collision_free: int = 0
+    replications: list["ExperimentResult"] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -251,7 +320,7 @@ def choose_all(learner: Any, table: GoalTable, runner: Runner | None, seed: int)
     for sid, frame in _situations(table):
         reason = exclusion_reason(frame)
         if reason is not None:  # kept and counted, never silently dropped
-            rows.append(_result_row(sid, excluded=True, note=reason))
+            rows.append(_result_row(sid, excluded=True, note=reason, situation_key=_situation_key(frame)))
             continue
         offered = _offered(learner, table, frame)
         rng = situation_rng(seed, sid)
@@ -343,6 +412,7 @@ class _ValidationSituation:
     status: list[str]
     min_cost: float
     worst: float
+    usable: np.ndarray     # per row: not failed, finite cost, collision-free
 
 
 def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
@@ -358,9 +428,31 @@ def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
         hidden = _OfferedRows(hidden.frame, hidden.feature_columns, hidden.trajectory, hidden.extras)
         out.append(_ValidationSituation(
             sid, frame, hidden, shown, cost, [str(v) for v in frame["status"]],
-            float(cost[ok].min()), float(cost[ok].max()),
+            float(cost[ok].min()), float(cost[ok].max()), ok,
         ))
     return out
+
+
+def _low_cost_fit_error(learner: Any, situations: list[_ValidationSituation]) -> tuple[float, int]:
+    """RMSE of the learner's predicted cost (``score``) on the low- and medium-cost validation rows.
+
+    Those rows are the usable ones whose cost is at most the :data:`LOW_MEDIUM_QUANTILE` quantile of
+    every usable validation cost (paper Fig. 6 right: "the fit error of a validation set of medium
+    and low cost examples"). Returns the error and the number of rows it is taken over.
+    """
+    usable = [s.usable for s in situations]
+    pooled = np.concatenate([s.cost[ok] for s, ok in zip(situations, usable)]) if situations else np.array([])
+    if not pooled.size:
+        return float("nan"), 0
+    cut = float(np.quantile(pooled, LOW_MEDIUM_QUANTILE))
+    errors = []
+    for s, ok in zip(situations, usable):
+        keep = ok & (s.cost <= cut)
+        if keep.any():
+            predicted = np.asarray(learner.score(s.hidden), dtype=float).reshape(-1)
+            errors.append(predicted[keep] - s.cost[keep])
+    e = np.concatenate(errors)
+    return float(np.sqrt(np.mean(e ** 2))), int(e.size)
 
 
 def _validation_loss(learner: Any, situations: list[_ValidationSituation], runner: Runner | None,
@@ -385,7 +477,7 @@ def _validation_loss(learner: Any, situations: list[_ValidationSituation], runne
         if not 0 <= r < len(s.cost):
             raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.cost)} rows offered")
         cost = float(s.cost[r])
-        failed = s.status[r] in FAILED_STATUSES or not np.isfinite(cost)
+        failed = not s.usable[r]
         losses.append(loss_over_min_pct(s.worst if failed else cost, s.min_cost))
     return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
 
@@ -398,15 +490,21 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
     curve: list[dict[str, Any]] = []
     best_combo: dict[str, Any] = {}
     if run.grid and validation is not None:
+        criterion = _criterion(factory, run.variant)
         situations = prepared if prepared is not None else _prepare_validation(validation)
-        best_loss = np.inf
+        best_value = np.inf
         for combo in _grid_combinations(run.grid):
             learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
             loss, n_situations = _validation_loss(learner, situations, runner, seed)
-            curve.append({"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations})
-            if np.isfinite(loss) and loss < best_loss:  # strict: ties keep the first in grid order
-                best_loss, best_combo = loss, combo
-        if not np.isfinite(best_loss):
+            entry = {"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations,
+                     "criterion": criterion, "criterion_value": loss}
+            if criterion == "low_cost_fit_error":
+                entry["criterion_value"], entry["n_rows"] = _low_cost_fit_error(learner, situations)
+            curve.append(entry)
+            value = entry["criterion_value"]
+            if np.isfinite(value) and value < best_value:  # strict: ties keep the first in grid order
+                best_value, best_combo = value, combo
+        if not np.isfinite(best_value):
             best_combo = curve[0]["params"]
     t0 = time.perf_counter()
     learner = _fit(_build(factory, run.variant, params, best_combo), train, label)
@@ -417,6 +515,15 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
         validation_curve=curve, choices=choices, fit_s=fit_s, predictions=_predictions(learner, test),
     )
     return result, learner
+
+
+def _criterion(factory: Factory, variant: str | None) -> str:
+    """The learner's declared validation criterion (``Learner.validation_criterion``)."""
+    declare = factory.validation_criterion if hasattr(factory, "validation_criterion") else None
+    criterion = declare(variant) if declare is not None else "loss_over_min"
+    if criterion not in CRITERIA:
+        raise ValueError(f"validation criterion {criterion!r} is not one of {', '.join(CRITERIA)}")
+    return criterion
 
 
 def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
@@ -476,10 +583,11 @@ def goal_count_curve(learner: Any, method: str, variant: str | None, test: GoalT
 
 def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]], train: GoalTable,
                         validation: GoalTable | None, test: GoalTable, runner: Runner | None, seed: int,
-                        goal_counts: Sequence[int] | None = None) -> ExperimentResult:
+                        goal_counts: Sequence[int] | None = None, replication: int = 0) -> ExperimentResult:
     """Evaluate every ``(factory, method spec)`` of one experiment (an ``ExperimentSpec`` or any
     object with ``name`` and ``similarity``). ``goal_counts`` (default: the experiment's) adds the
-    Fig. 9 right curve for every method that chooses goals."""
+    Fig. 9 right curve for every method that chooses goals; ``replication`` fills the choices'
+    ``replication`` column."""
     if goal_counts is None:
         goal_counts = getattr(experiment, "goal_counts", None)
     results, curves, notes = [], [], []
@@ -502,6 +610,7 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
             ))
             notes.append(f"{label}: failed ({type(exc).__name__}: {exc}); no scores")
             continue
+        result.choices["replication"] = int(replication)
         results.append(result)
         if goal_counts:
             curve = goal_count_curve(learner, run.method, run.variant, test, goal_counts, seed)
@@ -509,10 +618,54 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
                 notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
             else:
                 curves.append(curve)
+    no_usable = sum(exclusion_reason(frame) is not None and not _successful(frame).any()
+                    for _, frame in _situations(test))
+    if no_usable:
+        notes.append(f"{no_usable} test situation(s) have no collision-free run: excluded from every method's score")
     return ExperimentResult(
         name=str(experiment.name), similarity=getattr(experiment, "similarity", None), methods=results,
         goal_count_curve=pd.concat(curves, ignore_index=True) if curves else None, notes=notes,
+        excluded_no_collision_free=int(no_usable),
     )
+
+
+def pool_replications(results: Sequence[ExperimentResult]) -> ExperimentResult:
+    """One experiment's results over replications as one: every method's choices (and predictions)
+    concatenated in replication order, validation curves and hyper-parameters of replication 0,
+    the goal-count curve averaged per (method, variant, n_goals), the exclusions summed; the
+    per-replication results are kept in ``replications``."""
+    first = results[0]
+    if len(results) == 1:
+        return ExperimentResult(first.name, first.similarity, first.methods, first.goal_count_curve,
+                                list(first.notes), first.excluded_no_collision_free, [first])
+    methods = []
+    for i, m in enumerate(first.methods):
+        same = [r.methods[i] for r in results]
+        if any((x.method, x.variant) != (m.method, m.variant) for x in same):
+            raise ValueError(f"experiment {first.name}: replications list different methods")
+        predictions = [x.predictions for x in same if x.predictions is not None]
+        methods.append(MethodResult(
+            method=m.method, variant=m.variant, hyperparameters=m.hyperparameters,
+            validation_curve=m.validation_curve,
+            choices=pd.concat([x.choices for x in same], ignore_index=True),
+            fit_s=float(np.mean([x.fit_s for x in same])),
+            predictions=pd.concat(predictions, ignore_index=True) if predictions else None,
+            error="; ".join(f"replication {k}: {x.error}" for k, x in enumerate(same) if x.error) or None,
+        ))
+    curves = [r.goal_count_curve for r in results if r.goal_count_curve is not None]
+    curve = None
+    if curves:
+        keys = ["method", "variant", "n_goals"]
+        c = pd.concat(curves, ignore_index=True)
+        c["variant"] = c["variant"].astype(object).where(c["variant"].notna(), "")
+        curve = c.groupby(keys, sort=False, as_index=False).agg(
+            predicted_min_cost=("predicted_min_cost", "mean"), true_min_cost=("true_min_cost", "mean"),
+            n_situations=("n_situations", "sum"))
+        curve["variant"] = curve["variant"].replace("", None)
+        curve = curve[list(GOAL_COUNT_COLUMNS)]
+    notes = [f"replication {k}: {n}" for k, r in enumerate(results) for n in r.notes]
+    return ExperimentResult(first.name, first.similarity, methods, curve, notes,
+                            sum(r.excluded_no_collision_free for r in results), list(results))
 
 
 # --------------------------------------------------------------------------------------------
@@ -535,6 +688,12 @@ def bootstrap_ci(values: np.ndarray, n_boot: int, seed: int, level: float = 0.95
     return [float(lo), float(hi)]
 
 
+def _rate(column: pd.Series) -> np.ndarray:
+    """A flag column as numbers: bools (and their CSV strings) as 0/1, an expectation's probability as is."""
+    return np.array([v if isinstance(v, (float, np.floating)) and not isinstance(v, bool) and np.isfinite(v)
+                     else float(as_bool(v)) for v in column], dtype=float)
+
+
 def summarize(choices: pd.DataFrame, n_boot: int, seed: int) -> dict[str, Any]:
     """The leaderboard metrics of one method: loss over min (mean — the paper's number — median,
     seeded bootstrap 95 % interval), best-goal rate, collision-free rate, counts of scored
@@ -553,8 +712,8 @@ def summarize(choices: pd.DataFrame, n_boot: int, seed: int) -> dict[str, Any]:
             "median": float(np.median(loss)) if n else None,
             "ci95": bootstrap_ci(loss, n_boot, seed),
         },
-        "best_goal_rate": float(scored["best"].astype(bool).mean()) if n else None,
-        "collision_free_rate": float(scored["collision_free"].astype(bool).mean()) if n else None,
+        "best_goal_rate": float(_rate(scored["best"]).mean()) if n else None,
+        "collision_free_rate": float(_rate(scored["collision_free"]).mean()) if n else None,
         "n_test_situations": n,
         "failed_choices": int(scored["failed"].astype(bool).sum()),
         "excluded_situations": int(excluded.sum()),

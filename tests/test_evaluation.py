@@ -11,6 +11,7 @@ import pytest
 
 from harness.api import Choice, GoalTable, Learner
 from harness.evaluation import (
+    EXPECTATION,
     MethodRun,
     bootstrap_ci,
     evaluate_experiment,
@@ -254,3 +255,139 @@ def test_collision_flags_survive_a_csv_round_trip():
     test.frame["collision_free"] = ["False", "True"]  # what pandas reads back from an object column
     res = evaluate_method(PickRow, "pick", None, {"k": 0}, {}, test, None, test, None, seed=0)
     assert not res.choices["collision_free"].iloc[0]
+
+
+# ------------------------------------------------------------------------------------------------
+# Issue 14 item 2: a collision is a failure
+def _with_collisions(table: GoalTable, colliding: dict[str, list[int]]) -> GoalTable:
+    """Mark the listed rows' runs as colliding (status ``collision``, not collision-free)."""
+    frame = table.frame.copy()
+    for sid, rows in colliding.items():
+        hit = (frame["situation_id"] == sid) & frame["yaw_index"].isin(rows)
+        frame.loc[hit, "status"] = "collision"
+        frame.loc[hit, "collision_free"] = False
+    return GoalTable(frame, table.feature_columns)
+
+
+def test_u_min_ignores_colliding_runs():
+    # the cheapest run of test/0 collides: U_min is the cheapest collision-free one (10), not 5
+    test = _with_collisions(make_table({"test/0": [5.0, 10.0, 12.0]}), {"test/0": [0]})
+    res = evaluate_method(PickRow, "pick", None, {"k": 1}, {}, test, None, test, None, seed=0)
+    row = res.choices.iloc[0]
+    assert row["min_cost"] == 10.0 and row["loss_over_min_pct"] == pytest.approx(0.0) and bool(row["best"])
+    # a converged run whose final trajectory collides (old caches: no 'collision' status) counts the same
+    frame = make_table({"test/0": [5.0, 10.0, 12.0]}).frame.assign(collision_free=[False, True, True])
+    res = evaluate_method(PickRow, "pick", None, {"k": 1}, {}, GoalTable(frame, ("f0",)), None,
+                          GoalTable(frame, ("f0",)), None, seed=0)
+    assert res.choices.iloc[0]["min_cost"] == 10.0
+
+
+def test_a_colliding_chosen_run_is_scored_as_the_worst_collision_free_goal():
+    # costs 5 (collides), 10, 12, 30 (collides): the worst collision-free goal costs 12 -> 20 % over 10
+    test = _with_collisions(make_table({"test/0": [5.0, 10.0, 12.0, 30.0]}), {"test/0": [0, 3]})
+    for k in (0, 3):
+        res = evaluate_method(PickRow, "pick", None, {"k": k}, {}, test, None, test, None, seed=0)
+        row = res.choices.iloc[0]
+        assert row["loss_over_min_pct"] == pytest.approx(20.0)
+        assert bool(row["failed"]) and not bool(row["best"]) and not bool(row["collision_free"])
+        assert "worst collision-free goal" in row["note"]
+    # a trajectory run that comes back colliding (nearest neighbour) is scored the same way
+    out = {"cost": 1.0, "collision_free": False, "status": "converged", "run_key": "nn"}
+    res = evaluate_method(FromTrajectory, "nn", None, {}, {}, test, None, test, lambda sid, init: out, seed=0)
+    row = res.choices.iloc[0]
+    assert row["loss_over_min_pct"] == pytest.approx(20.0) and bool(row["failed"])
+    assert summarize(res.choices, 0, 0)["collision_free_rate"] == 0.0
+
+
+def test_a_situation_without_a_collision_free_run_is_excluded_and_counted():
+    test = _with_collisions(make_table({"test/0": [5.0, 10.0], "test/1": [3.0, 4.0], "test/2": [7.0, 9.0]}),
+                            {"test/1": [0, 1], "test/2": [0, 1]})
+    exp = type("Exp", (), {"name": "main", "similarity": None})()
+    result = evaluate_experiment(exp, [(PickRow, MethodRun("pick", None, {"k": 1}))], test, None, test, None, seed=0)
+    ch = result.methods[0].choices.set_index("situation_id")
+    assert result.excluded_no_collision_free == 2
+    assert ch["excluded"].tolist() == [False, True, True]
+    assert ch.loc["test/1", "note"].startswith("no collision-free run")
+    s = summarize(result.methods[0].choices, 0, 0)
+    assert s["n_test_situations"] == 1 and s["excluded_situations"] == 2
+    assert s["loss_over_min_pct"]["mean"] == pytest.approx(100.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# Issue 15 item 4: random as its expectation
+class Uniform(PickRow):
+    """Equal weight on every row offered (what the ``random`` baseline returns)."""
+
+    def choose(self, rows, rng):
+        n = len(rows.frame)
+        return Choice(probabilities=np.full(n, 1.0 / n))
+
+
+def test_an_expectation_choice_is_scored_by_its_exact_expected_loss():
+    # test/0: losses 0, 20, 50 %  -> 70/3; test/1: 3 collides (worst collision-free 4 = 100 % over 2),
+    # 2 is the minimum, 4 is 100 %  -> (100 + 0 + 100)/3
+    test = _with_collisions(make_table({"test/0": [10.0, 12.0, 15.0], "test/1": [3.0, 2.0, 4.0]}),
+                            {"test/1": [0]})
+    res = evaluate_method(Uniform, "random", None, {}, {}, test, None, test, None, seed=0)
+    ch = res.choices.set_index("situation_id")
+    assert ch.loc["test/0", "loss_over_min_pct"] == pytest.approx(70.0 / 3)
+    assert ch.loc["test/1", "loss_over_min_pct"] == pytest.approx(200.0 / 3)
+    assert ch["chosen_yaw_index"].tolist() == [EXPECTATION, EXPECTATION]
+    s = summarize(res.choices, 0, 0)
+    assert s["loss_over_min_pct"]["mean"] == pytest.approx((70.0 / 3 + 200.0 / 3) / 2)
+    # the rates are the exact probabilities: of the best goal (1/3 each), of a collision-free run (1, 2/3)
+    assert s["best_goal_rate"] == pytest.approx(1 / 3)
+    assert s["collision_free_rate"] == pytest.approx((1.0 + 2 / 3) / 2)
+    # no draw: any seed gives the same numbers
+    again = evaluate_method(Uniform, "random", None, {}, {}, test, None, test, None, seed=99)
+    assert again.choices["loss_over_min_pct"].tolist() == res.choices["loss_over_min_pct"].tolist()
+    with pytest.raises(ValueError, match="probabilities"):
+        from harness.evaluation import score_choice
+
+        score_choice("test/0", test.frame.iloc[:3], Choice(probabilities=np.array([0.5, 0.6, 0.0])), None)
+
+
+def test_the_registered_random_baseline_equals_the_mean_over_its_candidates():
+    from harness_plugins.learners.baselines import RandomDraw, RandomGoal
+
+    test = make_table({"test/0": [10.0, 12.0, 15.0, 11.0], "test/1": [2.0, 3.0, 2.5, 4.0]})
+    expected = evaluate_method(RandomGoal, "random", None, {"free_column": None}, {}, test, None, test, None, 0)
+    exact = [np.mean([0, 20, 50, 10]), np.mean([0, 50, 25, 100])]
+    assert expected.choices["loss_over_min_pct"].tolist() == pytest.approx(exact)
+    drawn = evaluate_method(RandomDraw, "random_draw", None, {"free_column": None}, {}, test, None, test, None, 0)
+    assert set(drawn.choices["chosen_yaw_index"]) <= {0, 1, 2, 3}
+
+
+# ------------------------------------------------------------------------------------------------
+# Issue 15 item 3: the regressors' threshold by the fit error on low- and medium-cost examples
+class Truncating(Regressor):
+    """Predicts min(f0, cap) + bias: a low cap under-predicts the medium costs, a bias misfits every row."""
+
+    def __init__(self, variant=None, cap=np.inf, bias=0.0):
+        self.variant = variant
+        self.cap = cap
+        self.bias = bias
+
+    def score(self, table):
+        return np.minimum(table.frame["f0"].to_numpy(dtype=float), self.cap) + self.bias
+
+    @classmethod
+    def validation_criterion(cls, variant):
+        return "low_cost_fit_error"
+
+
+def test_low_cost_fit_error_criterion_ignores_the_expensive_third_and_is_recorded():
+    # 6 validation rows, costs 1..6: the low and medium examples are the cheapest two thirds (<= 13/3)
+    validation = make_table({"val/0": [1.0, 2.0, 6.0], "val/1": [3.0, 4.0, 5.0]}, split="val")
+    res = evaluate_method(Truncating, "trunc", None, {}, {"cap": [2.0, 4.5, np.inf], "bias": [0.0]},
+                          validation, validation, validation, None, seed=0)
+    by_cap = {e["params"]["cap"]: e for e in res.validation_curve}
+    assert by_cap[2.0]["criterion_value"] == pytest.approx(np.sqrt((1 + 4) / 4))  # rows 3 and 4 under-predicted
+    assert by_cap[4.5]["criterion_value"] == 0.0 and by_cap[np.inf]["criterion_value"] == 0.0
+    assert all(e["criterion"] == "low_cost_fit_error" and e["n_rows"] == 4 for e in res.validation_curve)
+    # the argmin choices are the same for every cap, so the loss criterion could not tell them apart;
+    # the fit error does, and ties keep the first (4.5)
+    assert res.hyperparameters["cap"] == 4.5
+    res = evaluate_method(Truncating, "trunc", None, {"cap": np.inf}, {"bias": [0.5, 0.0, -1.0]},
+                          validation, validation, validation, None, seed=0)
+    assert res.hyperparameters["bias"] == 0.0

@@ -3,8 +3,9 @@
 Not a plugin (it registers nothing). Every learner sees training costs through :func:`clean_costs`,
 so failed optimizer runs are handled the same way everywhere:
 
-* a run whose ``status`` is in :data:`harness.api.FAILED_STATUSES`, or whose cost is NaN/inf, gets the
-  worst successful cost of its situation (it is at least as bad a choice as the worst goal that worked);
+* a run whose ``status`` is in :data:`harness.api.FAILED_STATUSES`, whose cost is NaN/inf, or whose
+  final trajectory collides (``collision_free`` false, when the column exists) gets the worst
+  successful cost of its situation (it is at least as bad a choice as the worst goal that worked);
 * a training situation in which every run failed carries no information about which goal is better
   and is left out.
 """
@@ -27,7 +28,7 @@ def situation_codes(situation_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def failed_mask(table: GoalTable) -> np.ndarray:
-    """Rows whose run failed: a failed status or a cost that is not a finite number."""
+    """Rows whose run failed: a failed status, a cost that is not a finite number, or a collision."""
     frame = table.frame
     if "cost" not in frame.columns:
         raise ValueError("the training table has no 'cost' column: fit needs the optimizer outcomes")
@@ -35,6 +36,9 @@ def failed_mask(table: GoalTable) -> np.ndarray:
     failed = ~np.isfinite(cost)
     if "status" in frame.columns:
         failed |= frame["status"].isin(FAILED_STATUSES).to_numpy()
+    if "collision_free" in frame.columns:  # a colliding run is a failure (issue 14 item 2)
+        free = frame["collision_free"].map(lambda v: str(v).strip().lower() in ("true", "1", "yes"))
+        failed |= ~free.to_numpy(dtype=bool)
     return failed
 
 
@@ -145,6 +149,13 @@ class CostRegressor(GoalLearner):
     predicts_cost = True
     # Used when the data-efficient variant is built without a validated threshold.
     default_truncate_quantile = 0.7
+
+    @classmethod
+    def validation_criterion(cls, variant):
+        """The truncation threshold is chosen as the paper did (Fig. 6 right): by the fit error on the
+        low- and medium-cost validation examples, not by the final loss; the vanilla variant's
+        grid (if any) by the validation loss over min."""
+        return "low_cost_fit_error" if variant == "data_efficient" else "loss_over_min"
 
     def _targets(self, table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
         """Training features and (possibly truncated) costs; sets ``threshold_``."""

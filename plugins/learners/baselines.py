@@ -1,6 +1,8 @@
-"""Baselines without learning or without a goal model (paper §4, DESIGN §5). They have no variants.
+"""Baselines without learning or without a goal model (paper §4, docs/design.md §5). They have no variants.
 
-* ``random`` — a uniformly random collision-free goal (the paper's no-learning baseline);
+* ``random`` — a uniformly random collision-free goal (the paper's no-learning baseline), reported as
+  its exact expectation: the mean loss over its candidate goals, no draw (issue 15 item 4);
+* ``random_draw`` — the same choice drawn once per situation with the seeded generator;
 * ``nearest_neighbour`` — the closest training situation by descriptor; the optimizer is run in the
   test situation from that situation's best final trajectory (§4.1);
 * ``nearest_neighbour_goal`` — the same neighbour, but reuse only its best goal (yaw);
@@ -46,7 +48,12 @@ class Baseline(Learner):
 
 
 class RandomGoal(Baseline):
-    """A goal drawn uniformly (with the caller's seeded ``rng``) among the collision-free ones.
+    """A goal uniformly at random among the collision-free ones, scored as its exact expectation.
+
+    ``choose`` returns ``Choice(probabilities=...)``: equal weight on every candidate row, so the
+    core scores the expected loss over the candidates (each candidate whose run failed or collides
+    counting as the worst collision-free goal), with no sampling noise. :class:`RandomDraw`
+    (``random_draw``) draws one candidate with the caller's seeded ``rng`` instead.
 
     Every goal of a goal set already has a collision-free IK solution (colliding ones are dropped
     when the set is built), so all rows are eligible; among them the rows whose raw
@@ -80,6 +87,15 @@ class RandomGoal(Baseline):
 
     def score(self, rows: GoalTable) -> np.ndarray:
         return np.where(self._preferred(rows), 0.0, 1.0)
+
+    def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
+        preferred = self._preferred(rows)
+        p = preferred / preferred.sum()
+        return Choice(probabilities=p, note=f"expectation over {int(preferred.sum())} goals")
+
+
+class RandomDraw(RandomGoal):
+    """One goal drawn uniformly (with the caller's seeded ``rng``) among :class:`RandomGoal`'s candidates."""
 
     def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
         candidates = np.flatnonzero(self._preferred(rows))
@@ -250,6 +266,7 @@ class CheapestStraightLine(_ColumnHeuristic):
 @hookimpl
 def harness_register_learners(register):
     register("random", RandomGoal)
+    register("random_draw", RandomDraw)
     register("nearest_neighbour", NearestNeighbour)
     register("nearest_neighbour_goal", NearestNeighbourGoal)
     register("oracle", Oracle)

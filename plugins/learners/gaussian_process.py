@@ -60,6 +60,11 @@ class GaussianProcess(CostRegressor):
         ``data_efficient`` clips the training costs at ``truncate_quantile`` (§3.2.3b).
     truncate_quantile : float in (0, 1] or None
         Data-efficient variant only; ``None`` uses 0.7.
+
+    Validation search (the core's, harness/evaluation.py): the data-efficient variant searches
+    ``truncate_quantile`` over :data:`TRUNCATE_QUANTILES` by the fit error on the low- and
+    medium-cost validation examples (``low_cost_fit_error``, paper Fig. 6 right); the kernel is fitted
+    by marginal likelihood, so the vanilla variant has nothing to search.
     length_scale : float
         Initial RBF length scale.
     length_scale_bounds : (float, float)

@@ -33,15 +33,18 @@ class IocLearner(GoalLearner):
     Margins: ``vanilla`` ``l = ‖f_g − f_exp‖²`` (the paper's, in standardised feature space — the
     space the core's domain adaptation already produces); ``data_efficient`` the true cost difference
     ``l = (U(g) − U(g_exp)) / Ū ≥ 0`` (the paper prints it with the opposite sign; a margin must be
-    non-negative, DESIGN §5), measured in units of Ū, the median over training situations of the
+    non-negative, docs/design.md §5), measured in units of Ū, the median over training situations of the
     best cost, so λ means the same whatever the cost's unit.
 
     Parameters
     ----------
     variant : {"vanilla", "data_efficient"}
     regularization : float
-        λ. Validated for the data-efficient variant over :data:`REGULARIZATIONS` (with a cost margin,
-        scaling the margin and λ are equivalent, so this is the one knob).
+        λ. With a cost margin, scaling the margin and λ are equivalent, so this is the one knob.
+
+    Validation search (the core's, harness/evaluation.py): both variants search ``regularization``
+    over :data:`REGULARIZATIONS` by the validation loss over min (``loss_over_min``), so neither
+    variant runs with an untuned λ (issue 15 item 3).
     n_iter : int
         Subgradient iterations.
     random_state : int
@@ -69,7 +72,7 @@ class IocLearner(GoalLearner):
 
     @classmethod
     def hyperparameter_grid(cls, variant):
-        return {"regularization": list(REGULARIZATIONS)} if variant == "data_efficient" else {}
+        return {"regularization": list(REGULARIZATIONS)}
 
     def fit(self, table: GoalTable) -> IocLearner:
         X = self._fit_features(table)

@@ -20,8 +20,12 @@ class LinearRegression(CostRegressor):
         ``vanilla`` fits the raw costs; ``data_efficient`` clips them at ``truncate_quantile``
         of the training costs first (§3.2.3b).
     truncate_quantile : float in (0, 1] or None
-        Data-efficient variant only; ``None`` uses 0.7. Validated by the core over
-        :data:`TRUNCATE_QUANTILES`.
+        Data-efficient variant only; ``None`` uses 0.7.
+
+    Validation search (the core's, harness/evaluation.py): the data-efficient variant searches
+    ``truncate_quantile`` over :data:`TRUNCATE_QUANTILES` by the fit error on the low- and
+    medium-cost validation examples (``low_cost_fit_error``, paper Fig. 6 right); the vanilla
+    variant has nothing to search.
     random_state : int
         Unused (the fit is deterministic); kept for a uniform learner signature.
 

@@ -23,6 +23,12 @@ class NeuralNet(CostRegressor):
     algorithms, so a refit gives bit-identical predictions. The hidden size and the weight decay are
     validated for both variants, as in the paper.
 
+    Validation search (the core's, harness/evaluation.py): vanilla searches ``hidden_size`` ×
+    ``weight_decay`` (:data:`HIDDEN_SIZES`, :data:`WEIGHT_DECAYS`) by the validation loss over min
+    (``loss_over_min``); data-efficient searches those and ``truncate_quantile``
+    (:data:`TRUNCATE_QUANTILES`) jointly by the fit error on the low- and medium-cost validation
+    examples (``low_cost_fit_error``, paper Fig. 6 right), as every truncating regressor does.
+
     Parameters
     ----------
     variant : {"vanilla", "data_efficient"}

@@ -47,6 +47,10 @@ class RankingLearner(GoalLearner):
     random_state : int
         Seed of the pair subsample and of liblinear.
 
+    Validation search (the core's, harness/evaluation.py): the data-efficient variant searches
+    ``gap_cap`` over :data:`GAP_CAPS` by the validation loss over min (``loss_over_min``); vanilla
+    has nothing to search.
+
     Attributes
     ----------
     coef_ : (d,) array

@@ -16,6 +16,7 @@ from harness import hookimpl
 from harness.api import Choice, GoalTable
 
 WITHIN_PCTS = [1, 2, 5, 10, 20, 50]
+CS = [0.01, 0.1, 1.0, 10.0]
 
 
 class SvmLearner(GoalLearner):
@@ -38,6 +39,10 @@ class SvmLearner(GoalLearner):
     random_state : int
         Seed of liblinear's coordinate descent.
 
+    Validation search (the core's, harness/evaluation.py), by the validation loss over min
+    (``loss_over_min``): both variants search ``C`` over :data:`CS`; data-efficient searches
+    ``within_pct`` over :data:`WITHIN_PCTS` jointly with it (issue 15 item 3).
+
     Attributes
     ----------
     svc_ : fitted ``sklearn.svm.LinearSVC`` (None when the training labels are all equal)
@@ -59,7 +64,10 @@ class SvmLearner(GoalLearner):
 
     @classmethod
     def hyperparameter_grid(cls, variant):
-        return {"within_pct": list(WITHIN_PCTS)} if variant == "data_efficient" else {}
+        grid = {"C": list(CS)}
+        if variant == "data_efficient":
+            grid["within_pct"] = list(WITHIN_PCTS)
+        return grid
 
     def _labels(self, cost: np.ndarray, codes: np.ndarray, n_groups: int) -> np.ndarray:
         best = situation_minimum(cost, codes, n_groups)

@@ -26,6 +26,11 @@ def evaluate(learner: Learner, test: GoalTable, seed: int = 0) -> Outcome:
         rows = sub if learner.needs_outcomes else sub.without_outcomes()
         choice = learner.choose(rows, np.random.default_rng([seed, i]))
         u_min = np.nanmin(cost)
+        if choice.probabilities is not None:  # the random baseline: its exact expectation
+            p = np.asarray(choice.probabilities, dtype=float)
+            losses.append(float(p @ (cost - u_min)) / u_min)
+            best.append(float(p @ (cost == u_min)))
+            continue
         losses.append((cost[choice.row] - u_min) / u_min)
         best.append(cost[choice.row] == u_min)
     return Outcome(100.0 * float(np.mean(losses)), float(np.mean(best)))

@@ -10,6 +10,7 @@ from harness_plugins.learners.baselines import (
     NearestNeighbour,
     NearestNeighbourGoal,
     Oracle,
+    RandomDraw,
     RandomGoal,
     ShortestDistance,
 )
@@ -73,17 +74,26 @@ def test_heuristic_without_its_column_fails_at_fit_with_the_column_name():
         CheapestStraightLine().fit(table)
 
 
-def test_random_draws_uniformly_among_clear_goals_and_is_reproducible(tables):
+def test_random_draw_is_uniform_among_clear_goals_and_reproducible(tables):
     train, test = tables
-    method = RandomGoal().fit(train)
+    method = RandomDraw().fit(train)
     rows = next(r for r in situations(test) if 2 <= (r.frame["goal_obstacle_cost"] == 0).sum() < len(r.frame))
     free = set(np.flatnonzero(rows.frame["goal_obstacle_cost"].to_numpy() == 0))
     picks = [method.choose(rows, np.random.default_rng(k)).row for k in range(200)]
     assert set(picks) == free
     again = [method.choose(rows, np.random.default_rng(k)).row for k in range(200)]
     assert picks == again
-    anything = RandomGoal(free_column=None).fit(train)
+    anything = RandomDraw(free_column=None).fit(train)
     assert {anything.choose(rows, np.random.default_rng(k)).row for k in range(300)} == set(range(len(rows.frame)))
+
+
+def test_random_is_the_uniform_distribution_over_the_same_candidates(tables):
+    train, test = tables
+    rows = next(r for r in situations(test) if 2 <= (r.frame["goal_obstacle_cost"] == 0).sum() < len(r.frame))
+    free = rows.frame["goal_obstacle_cost"].to_numpy() == 0
+    choice = RandomGoal().fit(train).choose(rows, np.random.default_rng(0))
+    assert choice.row is None and choice.init_trajectory is None
+    np.testing.assert_allclose(choice.probabilities, free / free.sum())
 
 
 def test_random_falls_back_to_all_goals_when_none_is_clear(tables):
@@ -91,8 +101,10 @@ def test_random_falls_back_to_all_goals_when_none_is_clear(tables):
     rows = situations(test)[0]
     frame = rows.frame.assign(goal_obstacle_cost=0.5)
     crowded = GoalTable(frame, rows.feature_columns)
-    method = RandomGoal().fit(train)
+    method = RandomDraw().fit(train)
     assert {method.choose(crowded, np.random.default_rng(k)).row for k in range(300)} == set(range(len(frame)))
+    expected = RandomGoal().fit(train).choose(crowded, np.random.default_rng(0)).probabilities
+    np.testing.assert_allclose(expected, np.full(len(frame), 1.0 / len(frame)))
 
 
 def _train_with_known_neighbours():
@@ -150,7 +162,7 @@ def test_nearest_neighbour_goal_reuses_the_best_yaw_or_the_circularly_closest_on
 
 def test_baselines_refuse_a_variant(tables):
     train, _ = tables
-    for cls in (RandomGoal, NearestNeighbourGoal, Oracle, ShortestDistance):
+    for cls in (RandomGoal, RandomDraw, NearestNeighbourGoal, Oracle, ShortestDistance):
         assert cls.variants == (None,)
         with pytest.raises(ValueError, match="without variants"):
             cls(variant="vanilla").fit(train)

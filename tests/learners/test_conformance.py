@@ -23,7 +23,7 @@ MODULES = {
     "baselines": "harness_plugins.learners.baselines",
 }
 LEARNERS = ["svm", "ioc", "linear_regression", "gaussian_process", "neural_net", "ranking"]
-BASELINES = ["random", "nearest_neighbour", "nearest_neighbour_goal", "oracle", "shortest_distance",
+BASELINES = ["random", "random_draw", "nearest_neighbour", "nearest_neighbour_goal", "oracle", "shortest_distance",
              "cheapest_straight_line"]
 
 
@@ -58,8 +58,10 @@ def test_builtin_passes_check_learner(name, registry):
 def test_grids_and_defaults_are_declared(registry):
     grid = {name: {v: registry.get("learners", name).factory.hyperparameter_grid(v)
                    for v in registry.get("learners", name).factory.variants} for name in LEARNERS}
-    assert grid["svm"] == {"vanilla": {}, "data_efficient": {"within_pct": [1, 2, 5, 10, 20, 50]}}
-    assert set(grid["ioc"]["data_efficient"]) == {"regularization"}
+    # issue 15 item 3: the SVM's C and IOC's regularisation are validated for both variants
+    assert grid["svm"] == {"vanilla": {"C": [0.01, 0.1, 1.0, 10.0]},
+                           "data_efficient": {"C": [0.01, 0.1, 1.0, 10.0], "within_pct": [1, 2, 5, 10, 20, 50]}}
+    assert set(grid["ioc"]["vanilla"]) == set(grid["ioc"]["data_efficient"]) == {"regularization"}
     for name in ("linear_regression", "gaussian_process"):
         assert grid[name]["vanilla"] == {}
         assert set(grid[name]["data_efficient"]) == {"truncate_quantile"}
@@ -67,6 +69,12 @@ def test_grids_and_defaults_are_declared(registry):
     assert set(grid["neural_net"]["vanilla"]) == {"hidden_size", "weight_decay"}
     assert set(grid["neural_net"]["data_efficient"]) == {"hidden_size", "weight_decay", "truncate_quantile"}
     assert set(grid["ranking"]["data_efficient"]) == {"gap_cap"}
+    criterion = {name: {v: registry.get("learners", name).factory.validation_criterion(v)
+                        for v in ("vanilla", "data_efficient")} for name in LEARNERS}
+    for name in ("linear_regression", "gaussian_process", "neural_net"):  # paper Fig. 6: the regressors' threshold
+        assert criterion[name] == {"vanilla": "loss_over_min", "data_efficient": "low_cost_fit_error"}
+    for name in ("svm", "ioc", "ranking"):
+        assert set(criterion[name].values()) == {"loss_over_min"}
 
 
 def test_neural_net_restores_torch_global_state():
