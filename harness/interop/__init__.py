@@ -1,0 +1,1 @@
+"""Formats other tools use: the robometrics / cuRobo problem format (:mod:`harness.interop.robometrics`)."""
