@@ -106,6 +106,11 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
                                              retries=suite.execution.retries)
             stage("experience")
+            from harness.noise_floor import measure_noise_floor
+
+            noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
+                                              _n_waypoints(suite, plugins), seed=suite.report.seed)
+            stage("noise_floor")
             features = build_feature_table(
                 [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
                 robot, feature_plugins, _n_waypoints(suite, plugins),
@@ -127,6 +132,9 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
 
             images = report_images(worlds, runs, experiments, store, robot, suite)
             stage("renders")
+        from harness.report.explore import collect_report_data  # report browser, OMPL progress
+
+        report_data = collect_report_data(worlds, runs, experiments, store, robot, suite, images)
     finally:
         store.close()
 
@@ -138,9 +146,10 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         "experience_wall_s": round(summary.wall_s, 2),
         "failures": dict(summary.failures),
         "stages_s": stages,
+        "noise_floor_pct": noise_floor,
     }
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
-                                figures=suite.report.figures, extra_images=images)
+                                figures=suite.report.figures, extra_images=images, report_data=report_data)
     failed = sum(summary.failures.values()) + sum(m.error is not None for e in experiments for m in e.methods)
     return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
 

@@ -117,7 +117,8 @@ def _image(name: str, png: bytes, caption: str) -> str:
 
 
 def render_html(board: Mapping[str, Any], experiments: Sequence[ExperimentResult], suite_yaml: str,
-                description: str, images: Mapping[str, bytes], notes: Sequence[str] = ()) -> str:
+                description: str, images: Mapping[str, bytes], notes: Sequence[str] = (),
+                explore: Mapping[str, Any] | None = None) -> str:
     """The report page as a string."""
     ds = board["dataset"]
     splits = ", ".join(f"{_e(k)}: {v}" for k, v in ds["situations"].items())

@@ -1,19 +1,31 @@
-"""Export in OMPL's benchmark log format, for ``ompl_benchmark_statistics.py`` and Planner Arena.
+"""Export in OMPL's benchmark log format, for ``ompl_benchmark_statistics`` and Planner Arena.
 
-The grammar is OMPL's "Benchmark logfile format" (EBNF in OMPL's ``benchmark`` documentation).
-One log describes one experiment, so each suite experiment becomes one complete log: "planners"
-are our methods (``method`` or ``method (variant)``), one run per test situation, with the run
-properties
+The grammar is OMPL's "Benchmark logfile format" (EBNF in OMPL's ``benchmark`` documentation); the
+reader it must satisfy is ``ompl.tools.readBenchmarkLog`` (``ompl`` wheel 2.0.1,
+``ompl/_benchmark_statistics.py``), whose ``bestPlannerConfigs`` views average the run property
+``solved`` and the run property ``time``. One log describes one experiment, so each suite
+experiment becomes one complete log, named ``<suite>/<experiment>`` so that logs of several suites
+parsed into one database stay separate problems in Planner Arena. "Planners" are our methods
+(``method`` or ``method (variant)``), one run per test situation, with the run properties
 
     final cost REAL       final cost of the chosen run (``nan`` if it produced none)
     loss over min REAL    the scored loss over min in percent (a failed run scores the worst goal)
     chosen goal INTEGER   chosen yaw index, -1 for a trajectory initialisation
     collision free BOOLEAN
-    time REAL             choosing time plus the chosen optimizer run's wall time, seconds
+    solved BOOLEAN        the chosen run is collision free and did not fail (OMPL's own property)
+    status ENUM           the chosen run's status, an index into the ``status`` enum type below
+                          (Planner Arena draws an enum as a stacked bar chart)
+    time REAL             choosing time plus the chosen optimizer run's wall time, seconds; empty
+                          (NULL) where the run's wall time is unknown, never a made-up 0
 
-An excluded situation (every goal failed) keeps its run with empty values, which OMPL reads as
-NULL. The optional blocks the grammar allows — experiment properties, enum types and progress
-properties — are omitted because we have none.
+An excluded situation (every goal failed) keeps its run: ``solved`` is 0 (nothing usable was
+chosen), every other value empty, which OMPL reads as NULL.
+
+Progress data (Planner Arena's Progress tab) is the chosen run's cost per optimizer iteration
+(``OptimizerResult.cost_history``, kept in the run's artifact by the store), one sample per
+iteration with the properties ``time REAL`` (the run's wall time spread evenly over its
+iterations: the optimizer records no per-iteration clock), ``iteration INTEGER`` and ``cost REAL``.
+A run without a stored history or wall time has an empty progress line.
 
 ``ompl.log`` concatenates the experiments' logs; OMPL's script reads one experiment per file, so
 a multi-experiment suite also gets ``ompl/<experiment>.log``, one complete log each.
@@ -30,6 +42,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 import harness
+from harness.api import FAILED_STATUSES, STATUSES
 from harness.evaluation import ExperimentResult, MethodResult
 
 RUN_PROPERTIES = (
@@ -37,8 +50,13 @@ RUN_PROPERTIES = (
     ("loss over min", "REAL"),
     ("chosen goal", "INTEGER"),
     ("collision free", "BOOLEAN"),
+    ("solved", "BOOLEAN"),
+    ("status", "ENUM"),
     ("time", "REAL"),
 )
+#: OMPL stores an enum type once per database, by name: new statuses may only be appended.
+STATUS_ENUM = "|".join(("status", *STATUSES))
+PROGRESS_PROPERTIES = (("time", "REAL"), ("iteration", "INTEGER"), ("cost", "REAL"))
 
 
 def _real(x: Any) -> str:
@@ -66,27 +84,58 @@ def planner_name(result: MethodResult) -> str:
     return result.method if result.variant is None else f"{result.method} ({result.variant})"
 
 
+def _finite(x: Any) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def run_time_s(row: Mapping[str, Any]) -> float | None:
+    """Choosing time plus the chosen run's wall time; ``None`` when either is unknown."""
+    choose_ms, wall = _finite(row.get("choose_ms")), _finite(row.get("run_wall_s"))
+    return None if choose_ms is None or wall is None else choose_ms / 1e3 + wall
+
+
 def _run_line(row: Mapping[str, Any]) -> str:
     if bool(row["excluded"]):
         values = [""] * len(RUN_PROPERTIES)
+        values[4] = "0"  # solved: nothing usable was chosen
     else:
-        choose_s = float(row["choose_ms"]) / 1e3 if np.isfinite(row["choose_ms"]) else 0.0
-        wall = float(row["run_wall_s"]) if np.isfinite(row["run_wall_s"]) else 0.0
+        status = str(row["status"])
+        solved = bool(row["collision_free"]) and not bool(row["failed"]) and status not in FAILED_STATUSES
         values = [_real(row["chosen_cost"]), _real(row["loss_over_min_pct"]), str(int(row["chosen_yaw_index"])),
-                  "1" if bool(row["collision_free"]) else "0", _real(choose_s + wall)]
+                  "1" if bool(row["collision_free"]) else "0", "1" if solved else "0",
+                  str(STATUSES.index(status)) if status in STATUSES else "", _real(run_time_s(row))]
     return "".join(f"{v}; " for v in values)  # every value is followed by "; " (run_measurement)
 
 
+def _progress_line(row: Mapping[str, Any], histories: Mapping[str, Sequence[float]]) -> str:
+    history = histories.get(str(row.get("run_key") or ""))
+    wall = _finite(row.get("run_wall_s"))
+    if bool(row["excluded"]) or history is None or len(history) == 0 or wall is None:
+        return ""
+    n = len(history)
+    # progress rows are keyed by (run, time) in OMPL's database: times must be distinct
+    times = np.linspace(0.0, wall, n) if n > 1 else np.array([wall])
+    return "".join(f"{_real(float(t))},{i},{_real(float(c))},;" for i, (t, c) in enumerate(zip(times, history)))
+
+
 def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence[str], seed: int,
-                   time_limit_s: float, created: str, host: str | None = None) -> str:
-    """One complete benchmark log (the grammar's ``logfile``) for one experiment."""
+                   time_limit_s: float, created: str, host: str | None = None,
+                   cost_histories: Mapping[str, Sequence[float]] | None = None) -> str:
+    """One complete benchmark log (the grammar's ``logfile``) for one experiment.
+
+    ``cost_histories`` (run key -> cost per iteration) adds the progress block to every planner.
+    """
     runs_per_planner = {len(m.choices) for m in result.methods}
     total = sum(float(m.fit_s) + float(np.nansum(m.choices["choose_ms"].to_numpy(dtype=float))) / 1e3
                 + float(np.nansum(m.choices["run_wall_s"].to_numpy(dtype=float))) for m in result.methods)
     cpu = _one_line(platform.processor() or platform.machine() or "unknown")
     lines = [
         f"goalset-harness version {harness.__version__}",
-        f"Experiment {_one_line(result.name).replace(' ', '_')}",
+        f"Experiment {_one_line(f'{suite_name}/{result.name}').replace(' ', '_')}",
         f"Running on {_one_line(host or socket.gethostname() or 'UNKNOWN').replace(' ', '_')}",
         f"Starting at {created}",
         *_multi_line([f"suite {suite_name}", f"experiment {result.name}", *setup]),
@@ -98,6 +147,7 @@ def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence
     if len(runs_per_planner) == 1:  # optional in the grammar; only true when every planner has it
         lines.append(f"{runs_per_planner.pop()} runs per planner")
     lines.append(f"{_real(total)} seconds spent to collect the data")
+    lines += ["1 enum types", STATUS_ENUM]
     lines.append(f"{len(result.methods)} planners")
     for m in result.methods:
         common = [f"variant = {m.variant or 'none'}",
@@ -107,13 +157,21 @@ def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence
         lines.append(f"{len(RUN_PROPERTIES)} properties for each run")
         lines += [f"{name} {kind}" for name, kind in RUN_PROPERTIES]
         lines.append(f"{len(m.choices)} runs")
-        lines += [_run_line(row) for row in m.choices.to_dict("records")]
+        records = m.choices.to_dict("records")
+        lines += [_run_line(row) for row in records]
+        if cost_histories is not None:
+            lines.append(f"{len(PROGRESS_PROPERTIES)} progress properties for each run")
+            lines += [f"{name} {kind}" for name, kind in PROGRESS_PROPERTIES]
+            lines.append(f"{len(records)} runs")
+            lines += [_progress_line(row, cost_histories) for row in records]
         lines.append(".")
     return "\n".join(lines) + "\n"
 
 
 def ompl_logs(experiments: Sequence[ExperimentResult], *, suite_name: str, setup: Sequence[str], seed: int,
-              time_limit_s: float, created: str, host: str | None = None) -> dict[str, str]:
+              time_limit_s: float, created: str, host: str | None = None,
+              cost_histories: Mapping[str, Sequence[float]] | None = None) -> dict[str, str]:
     """``{experiment name: log text}`` in suite order."""
     return {e.name: experiment_log(e, suite_name=suite_name, setup=setup, seed=seed, time_limit_s=time_limit_s,
-                                   created=created, host=host) for e in experiments}
+                                   created=created, host=host, cost_histories=cost_histories)
+            for e in experiments}

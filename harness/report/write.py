@@ -59,7 +59,7 @@ def _setup_lines(suite) -> list[str]:
 
 def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[ExperimentResult], runs: pd.DataFrame,
                   features: pd.DataFrame | None, dataset: dict, figures: bool = True,
-                  extra_images: dict[str, bytes] | None = None) -> dict:
+                  extra_images: dict[str, bytes] | None = None, report_data=None) -> dict:
     """Write every output of DESIGN §6 into ``out_dir`` and return the leaderboard dict.
 
     Files: ``leaderboard.json`` (schema 1, validated), ``leaderboard.md``, ``leaderboard.csv``,
@@ -67,6 +67,8 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     ``figures/*.png`` (those whose data exists, plus ``extra_images``), ``ompl.log`` (and
     ``ompl/<experiment>.log`` for a multi-experiment suite). ``figures=False`` or the suite's
     ``report.figures: false`` skips the paper's figures (extra images are still written).
+    ``report_data`` (:class:`harness.report.explore.ReportData`) adds the report's situation
+    browser and 3-D view and the OMPL log's progress data.
     """
     from harness.report.html import render_html
     from harness.report.ompl import ompl_logs
@@ -99,10 +101,12 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         suite_yaml = Path(suite_path).read_text("utf-8")
     except OSError as exc:
         suite_yaml = f"# could not read {suite_path}: {exc}"
-    _atomic_write(out / "report.html", render_html(board, experiments, suite_yaml, suite.description, images))
+    _atomic_write(out / "report.html", render_html(board, experiments, suite_yaml, suite.description, images,
+                                                   explore=report_data.explore if report_data else None))
 
     logs = ompl_logs(experiments, suite_name=suite.name, setup=_setup_lines(suite), seed=report.seed,
-                     time_limit_s=suite.execution.timeout_s, created=board["created"])
+                     time_limit_s=suite.execution.timeout_s, created=board["created"],
+                     cost_histories=report_data.cost_histories if report_data else None)
     _atomic_write(out / "ompl.log", "".join(logs.values()))
     if len(logs) > 1:
         (out / "ompl").mkdir(exist_ok=True)

@@ -1,7 +1,10 @@
-"""ompl.log follows OMPL's "Benchmark logfile format" EBNF (issue 8 item 4).
+"""ompl.log follows OMPL's "Benchmark logfile format" EBNF (issue 8 item 4) and is read by OMPL's
+own parser (issue 18 item 1).
 
 The parser below is written from the grammar, production by production, and is strict: any line
-that does not match the production expected at that point fails the test.
+that does not match the production expected at that point fails the test. The last tests run
+``ompl.tools.readBenchmarkLog`` / ``computeViews`` (the ``ompl`` wheel, ``interop`` extra) and skip
+with a reason when it is not installed.
 """
 
 from __future__ import annotations
@@ -13,13 +16,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from harness.api import STATUSES
 from harness.report import write_outputs
+from harness.report.explore import ReportData
 
 from report_synthetic import make_suite, runs_table
 
 NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 INT = r"[-+]?\d+"
-TYPE = r"(BOOLEAN|INTEGER|REAL)"
+TYPE = r"(BOOLEAN|INTEGER|REAL|ENUM)"
 DATA = rf"(?:{NUM}|inf|nan|)"
 
 
@@ -72,7 +77,7 @@ class Lines:
 def _value(text: str, kind: str):
     if text == "":
         return None
-    if kind == "INTEGER":
+    if kind in ("INTEGER", "ENUM"):
         return int(text)
     if kind == "BOOLEAN":
         if text not in ("0", "1"):
@@ -102,7 +107,7 @@ def parse_logfile(src: Lines) -> dict:
     n_runs = src.maybe(rf"({INT}) runs per planner")
     log["runs_per_planner"] = int(n_runs.group(1)) if n_runs else None
     log["total_time"] = float(src.take(rf"({NUM}) seconds spent to collect the data", "total_time").group(1))
-    n_enums = src.maybe(rf"({NUM}) enum type")
+    n_enums = src.maybe(rf"({NUM}) enum types?")
     log["enums"] = [src.take(r"[^|\s]+(?:\|[^|]+)+", "enum").group(0) for _ in range(int(n_enums.group(1)) if n_enums else 0)]
     n_planners = int(src.take(rf"({INT}) planners", "num_planners").group(1))
     log["planners"] = []
@@ -122,12 +127,17 @@ def parse_logfile(src: Lines) -> dict:
             if len(values) != n_run_props:
                 raise GrammarError(f"run has {len(values)} values for {n_run_props} properties")
             p["runs"].append({name: _value(v, kind) for (name, kind), v in zip(p["properties"], values)})
+        p["progress"] = None
         if src.peek() != ".":
             n_prog = int(src.take(rf"({INT}) progress properties for each run", "progress properties").group(1))
-            for _ in range(n_prog):
-                src.take(rf"(.+) {TYPE}", "progress property")
+            names = [src.take(rf"(.+) {TYPE}", "progress property").groups() for _ in range(n_prog)]
+            p["progress"] = []
             for _ in range(int(src.take(rf"({INT}) runs", "progress runs").group(1))):
-                src.take(rf"(?:(?:{DATA},)+;)+", "progress_measurement")
+                line = src.take(rf"(?:(?:{DATA},)+;)*", "progress_measurement").group(0)
+                samples = [x.split(",")[:-1] for x in line.split(";")[:-1]]
+                if any(len(x) != n_prog for x in samples):
+                    raise GrammarError(f"progress sample with the wrong number of values: {line!r}")
+                p["progress"].append([{n: _value(v, k) for (n, k), v in zip(names, x)} for x in samples])
         src.take(r"\.", "end of planner data (.)")
         log["planners"].append(p)
     return log
@@ -154,8 +164,10 @@ def run_dir(tmp_path, tables, main_experiment, similarity_experiments, dataset):
 def test_ompl_log_follows_the_grammar(run_dir):
     out, experiments = run_dir
     logs = parse_logs((out / "ompl.log").read_text())
-    assert [log["experiment"] for log in logs] == [e.name for e in experiments]
+    assert [log["experiment"] for log in logs] == [f"synthetic/{e.name}" for e in experiments]
     for log, exp in zip(logs, experiments):
+        assert log["enums"] == ["status|" + "|".join(STATUSES)]
+        statuses = log["enums"][0].split("|")[1:]
         assert log["version"][0] == "goalset-harness"
         assert log["setup"][0] == "suite synthetic" and log["time_limit"] == 120.0
         assert log["runs_per_planner"] == 8
@@ -163,25 +175,32 @@ def test_ompl_log_follows_the_grammar(run_dir):
         for p, m in zip(log["planners"], exp.methods):
             assert p["properties"] == [("final cost", "REAL"), ("loss over min", "REAL"),
                                        ("chosen goal", "INTEGER"), ("collision free", "BOOLEAN"),
-                                       ("time", "REAL")]
+                                       ("solved", "BOOLEAN"), ("status", "ENUM"), ("time", "REAL")]
+            assert p["progress"] is None  # no cost histories given
             assert p["common"]["variant"] == (m.variant or "none")
             assert len(p["runs"]) == len(m.choices) == 8  # one run per test situation
             for run, choice in zip(p["runs"], m.choices.to_dict("records")):
                 if choice["excluded"]:
+                    assert run.pop("solved") is False  # nothing usable was chosen
                     assert set(run.values()) == {None}  # empty data: NULL in OMPL's database
                     continue
+                assert statuses[run["status"]] == choice["status"]
+                assert run["solved"] == (bool(choice["collision_free"]) and not choice["failed"])
                 assert run["chosen goal"] == choice["chosen_yaw_index"]
                 assert run["collision free"] == bool(choice["collision_free"])
                 assert math.isclose(run["loss over min"], choice["loss_over_min_pct"], rel_tol=1e-12)
                 assert math.isclose(run["final cost"], choice["chosen_cost"], rel_tol=1e-12)
-                assert run["time"] >= 0
+                if np.isfinite(choice["run_wall_s"]):
+                    assert math.isclose(run["time"], choice["choose_ms"] / 1e3 + choice["run_wall_s"], rel_tol=1e-9)
+                else:  # unknown run time: empty (NULL), never a made-up 0
+                    assert run["time"] is None
 
 
 def test_one_complete_log_per_experiment_for_ompl_tools(run_dir):
     out, experiments = run_dir
     for exp in experiments:
         (log,) = parse_logs((out / "ompl" / f"{exp.name}.log").read_text())
-        assert log["experiment"] == exp.name
+        assert log["experiment"] == f"synthetic/{exp.name}"
 
 
 def test_trajectory_choices_are_goal_minus_one(run_dir):
@@ -197,7 +216,7 @@ def test_the_parser_rejects_what_the_grammar_does_not_allow(run_dir):
     for broken in (text.replace(" is the random seed", " random seed", 1),
                    text.replace("; \n", ";\n", 1),
                    text.replace("\n.\n", "\n", 1),
-                   text.replace("5 properties for each run", "4 properties for each run", 1)):
+                   text.replace("7 properties for each run", "6 properties for each run", 1)):
         with pytest.raises(GrammarError):
             parse_logs(broken)
 
@@ -230,3 +249,85 @@ def test_nan_cost_of_a_failed_run_is_written_as_nan(tmp_path, tables, dataset):
     runs = [r for r in log["planners"][0]["runs"] if r["final cost"] is not None]
     assert runs and all(math.isnan(r["final cost"]) and r["collision free"] is False for r in runs)
     assert all(r["loss over min"] > 0 for r in runs)  # scored as the worst goal
+
+
+def test_a_run_time_that_was_not_recorded_is_empty_not_zero(main_experiment):
+    import copy
+
+    from harness.report.ompl import experiment_log
+
+    result = copy.deepcopy(main_experiment)
+    nn = next(m for m in result.methods if m.method == "nearest_neighbour")
+    nn.choices["run_wall_s"] = np.nan  # a runner that reports no wall time
+    (log,) = parse_logs(experiment_log(result, suite_name="s", setup=["x"], seed=0, time_limit_s=1.0,
+                                       created="2026-01-01T00:00:00Z"))
+    planners = {p["name"]: p for p in log["planners"]}
+    assert all(r["time"] is None for r in planners["nearest_neighbour"]["runs"])
+    others = [r["time"] for name, p in planners.items() if name != "nearest_neighbour" for r in p["runs"]]
+    assert [t for t in others if t is not None] and all(t is None or t > 0.0 for t in others)
+
+
+def _histories(experiments):
+    keys = {k for e in experiments for m in e.methods for k in m.choices["run_key"] if k}
+    # a decreasing cost per iteration, a different length per run
+    return {k: list(np.linspace(2.0, 1.0, 3 + i % 5)) for i, k in enumerate(sorted(keys))}
+
+
+@pytest.fixture
+def run_dir_with_progress(tmp_path, tables, main_experiment, similarity_experiments, dataset):
+    suite, path = make_suite(tmp_path)
+    out = tmp_path / "run"
+    experiments = [main_experiment, *similarity_experiments]
+    histories = _histories(experiments)
+    write_outputs(out, suite, path, experiments, runs_table(*tables.values()), None, dataset, figures=False,
+                  report_data=ReportData(cost_histories=histories))
+    return out, experiments, histories
+
+
+def test_progress_lines_are_the_chosen_runs_cost_per_iteration(run_dir_with_progress):
+    out, experiments, histories = run_dir_with_progress
+    (main, *_) = parse_logs((out / "ompl.log").read_text())
+    checked = 0
+    for p, m in zip(main["planners"], experiments[0].methods):
+        assert len(p["progress"]) == len(m.choices)
+        for samples, choice in zip(p["progress"], m.choices.to_dict("records")):
+            history = histories.get(choice["run_key"])
+            if choice["excluded"] or history is None or not np.isfinite(choice["run_wall_s"]):
+                assert samples == []
+                continue
+            assert [s["cost"] for s in samples] == pytest.approx(history)
+            assert [s["iteration"] for s in samples] == list(range(len(history)))
+            times = [s["time"] for s in samples]
+            assert times[0] == 0.0 and times[-1] == pytest.approx(choice["run_wall_s"])
+            assert all(b > a for a, b in zip(times, times[1:]))  # OMPL keys progress by (run, time)
+            checked += 1
+    assert checked > 0
+
+
+def test_ompl_own_parser_reads_the_log_and_computes_the_best_planner_views(run_dir_with_progress, tmp_path):
+    tools = pytest.importorskip("ompl.tools", reason="OMPL's parser needs the ompl wheel: pip install -e '.[interop]'")
+    import sqlite3
+
+    out, experiments, histories = run_dir_with_progress
+    db = tmp_path / "ompl.db"
+    logs = [str(out / "ompl" / f"{e.name}.log") for e in experiments]
+    tools.readBenchmarkLog(str(db), logs, False)
+    tools.computeViews(str(db), False)
+    con = sqlite3.connect(db)
+    names = [r[0] for r in con.execute("SELECT name FROM experiments ORDER BY id")]
+    assert names == [f"synthetic/{e.name}" for e in experiments]
+    best = con.execute("SELECT plannerid, avg_solved, avg_total_time FROM bestPlannerConfigs").fetchall()
+    n_planners = len({m.label for e in experiments for m in e.methods})
+    assert len(best) == n_planners and all(0.0 <= s <= 1.0 for _, s, _ in best)
+    per_exp = con.execute("SELECT COUNT(*) FROM bestPlannerConfigsPerExperiment").fetchone()[0]
+    assert per_exp == sum(len(e.methods) for e in experiments)
+    # OMPL's mean of `solved` for one planner equals ours
+    m = experiments[0].methods[0]
+    solved = (m.choices["collision_free"].astype(bool) & ~m.choices["failed"].astype(bool)).to_numpy()
+    got = con.execute("SELECT AVG(r.solved) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid "
+                      "WHERE p.name = ? AND r.experimentid = 1", (m.label,)).fetchone()[0]
+    assert got == pytest.approx(solved.mean())
+    enums = con.execute("SELECT description FROM enums WHERE name = 'status' ORDER BY value").fetchall()
+    assert [e[0] for e in enums] == list(STATUSES)
+    n_progress = con.execute("SELECT COUNT(*) FROM progress").fetchone()[0]
+    assert n_progress > 0
