@@ -371,6 +371,12 @@ def learner_grid(factory: Callable[..., Any], variant: str | None) -> dict[str, 
     return dict(grid(variant)) if callable(grid) else {}
 
 
+def learner_validation_criterion(factory: Callable[..., Any], variant: str | None) -> str:
+    """How the core ranks ``variant``'s grid on validation (default ``"loss_over_min"``)."""
+    criterion = _member(factory, "validation_criterion", None)
+    return str(criterion(variant)) if callable(criterion) else "loss_over_min"
+
+
 def needs_outcomes(learner: Any) -> bool:
     """Whether ``choose`` receives the outcome columns (the oracle only; default False)."""
     return bool(_member(learner, "needs_outcomes", False))

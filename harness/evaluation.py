@@ -55,7 +55,8 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from harness.api import FAILED_STATUSES, Choice, GoalTable
+from harness.api import (FAILED_STATUSES, Choice, GoalTable, learner_validation_criterion, needs_outcomes,
+                         predict_cost, predicts_cost)
 
 Runner = Callable[[str, np.ndarray], dict]
 """``runner(situation_id, init_trajectory) -> {"cost", "collision_free", "status", "run_key"}``
@@ -311,7 +312,7 @@ def _situations(table: GoalTable) -> Iterator[tuple[str, pd.DataFrame]]:
 def _offered(learner: Any, table: GoalTable, frame: pd.DataFrame) -> GoalTable:
     """The rows a learner may look at when choosing: outcomes hidden unless it is the oracle."""
     sub = GoalTable(frame, table.feature_columns, table.trajectory, table.extras)
-    return sub if getattr(learner, "needs_outcomes", False) else sub.without_outcomes()
+    return sub if needs_outcomes(learner) else sub.without_outcomes()
 
 
 def choose_all(learner: Any, table: GoalTable, runner: Runner | None, seed: int) -> pd.DataFrame:
@@ -371,13 +372,12 @@ def _fit(learner: Any, train: GoalTable, what: str):
 
 
 def _predictions(learner: Any, test: GoalTable) -> pd.DataFrame | None:
-    if not getattr(learner, "predicts_cost", False):
+    if not predicts_cost(learner):
         return None
-    predict = getattr(learner, "predict_cost", None) or learner.score
     parts = []
     for _, frame in _situations(test):
         offered = GoalTable(frame, test.feature_columns, None, test.extras).without_outcomes()
-        predicted = np.asarray(predict(offered), dtype=float).reshape(-1)
+        predicted = predict_cost(learner, offered)
         parts.append(pd.DataFrame({
             "situation_id": frame["situation_id"].to_numpy(), "yaw_index": frame["yaw_index"].to_numpy(),
             "cost": frame["cost"].to_numpy(dtype=float), "predicted_cost": predicted,
@@ -449,7 +449,7 @@ def _low_cost_fit_error(learner: Any, situations: list[_ValidationSituation]) ->
     for s, ok in zip(situations, usable):
         keep = ok & (s.cost <= cut)
         if keep.any():
-            predicted = np.asarray(learner.score(s.hidden), dtype=float).reshape(-1)
+            predicted = predict_cost(learner, s.hidden)
             errors.append(predicted[keep] - s.cost[keep])
     e = np.concatenate(errors)
     return float(np.sqrt(np.mean(e ** 2))), int(e.size)
@@ -463,7 +463,7 @@ def _validation_loss(learner: Any, situations: list[_ValidationSituation], runne
     building the choices table: a chosen row is scored from the prepared arrays exactly as
     :func:`score_choice` does, a trajectory through :func:`score_choice` itself.
     """
-    outcomes = bool(getattr(learner, "needs_outcomes", False))
+    outcomes = needs_outcomes(learner)
     losses = []
     for s in situations:
         choice = learner.choose(s.shown if outcomes else s.hidden, situation_rng(seed, s.situation_id))
@@ -519,8 +519,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
 
 def _criterion(factory: Factory, variant: str | None) -> str:
     """The learner's declared validation criterion (``Learner.validation_criterion``)."""
-    declare = factory.validation_criterion if hasattr(factory, "validation_criterion") else None
-    criterion = declare(variant) if declare is not None else "loss_over_min"
+    criterion = learner_validation_criterion(factory, variant)
     if criterion not in CRITERIA:
         raise ValueError(f"validation criterion {criterion!r} is not one of {', '.join(CRITERIA)}")
     return criterion
@@ -604,7 +603,7 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
             log.error("experiment %s: method %s failed and is reported without scores:\n%s",
                       experiment.name, label, trace)
             results.append(MethodResult(
-                method=run.method, variant=run.variant, hyperparameters=dict(run.params), validation_curve=[],
+                method=run.method, variant=run.variant, hyperparameters={}, validation_curve=[],  # none was scored
                 choices=pd.DataFrame({c: pd.Series(dtype=object) for c in CHOICE_COLUMNS}), fit_s=0.0,
                 error=f"{type(exc).__name__}: {exc}",
             ))

@@ -2,6 +2,19 @@
 
 ``leaderboard.json`` is a contract users' scripts and CI depend on; its JSON Schema lives in
 ``harness/schemas/leaderboard.schema.json`` and every written leaderboard is validated against it.
+
+Fields added by issue 15 (schema 1 is only extended):
+
+* per row: ``per_situation`` ({situation key: loss over min %}, keys the first 16 hex digits of
+  ``Situation.key()``, scored situations only, every replication pooled), ``rank_group`` (the Holm
+  rank groups of :mod:`harness.stats`), ``paired_vs_best`` (``reference``, ``difference_mean``,
+  ``difference_ci95``, ``p``, ``p_holm``, ``n``: this row minus the experiment's best row over the
+  shared situations) and, with replications, ``replications`` (``n``, ``mean``, ``std`` of the
+  per-replication mean losses, ``per_replication``: one entry per replication);
+* per experiment: ``variant_comparisons`` (per learner with both variants: data-efficient minus
+  vanilla, ``difference_mean``, ``difference_ci95``, ``p``, ``n``, ``data_efficient_better``) and
+  ``excluded_no_collision_free`` (test situations without a usable run, per replication summed);
+* ``dataset.replications`` (N).
 """
 
 from __future__ import annotations
@@ -19,7 +32,8 @@ import numpy as np
 import pandas as pd
 
 import harness
-from harness.evaluation import ExperimentResult, MethodResult, summarize
+from harness import stats
+from harness.evaluation import ExperimentResult, MethodResult, mean_loss, summarize
 
 SCHEMA_VERSION = 1
 DECIMALS = 6  # keeps the file diff-stable across platforms without losing anything a reader uses
@@ -73,8 +87,36 @@ def utc_now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def leaderboard_row(result: MethodResult, n_boot: int, seed: int) -> dict[str, Any]:
-    """One method's row: DESIGN §6 fields, then ``failed_choices`` and ``excluded_situations``."""
+def per_situation(choices: pd.DataFrame) -> dict[str, float]:
+    """{situation key: loss} of the scored situations (the situation id when a table has no key)."""
+    scored = choices.loc[~choices["excluded"].astype(bool)]
+    keys = scored["situation_key"] if "situation_key" in scored else pd.Series([""] * len(scored), index=scored.index)
+    out: dict[str, float] = {}
+    for key, sid, loss in zip(keys, scored["situation_id"], scored["loss_over_min_pct"]):
+        out[stats.situation_key(key) if isinstance(key, str) and key else str(sid)] = float(loss)
+    return out
+
+
+def replication_summary(results: list[MethodResult]) -> dict[str, Any]:
+    """Mean ± standard deviation (ddof 1) across replications of the per-replication mean loss."""
+    means = [mean_loss(r.choices) if len(r.choices) else float("nan") for r in results]
+    finite = [m for m in means if math.isfinite(m)]
+    return {
+        "n": len(results),
+        "mean": float(np.mean(finite)) if finite else None,
+        "std": float(np.std(finite, ddof=1)) if len(finite) > 1 else None,
+        "per_replication": [
+            {"replication": k, "loss_mean": m, "n_test_situations": int((~r.choices["excluded"].astype(bool)).sum())
+             if len(r.choices) else 0, "hyperparameters": r.hyperparameters}
+            for k, (r, m) in enumerate(zip(results, means))
+        ],
+    }
+
+
+def leaderboard_row(result: MethodResult, n_boot: int, seed: int,
+                    replications: list[MethodResult] | None = None) -> dict[str, Any]:
+    """One method's row: DESIGN §6 fields, then ``failed_choices``, ``excluded_situations``,
+    ``per_situation`` and (more than one replication) ``replications``."""
     s = summarize(result.choices, n_boot, seed)
     row = {
         "method": result.method,
@@ -88,10 +130,52 @@ def leaderboard_row(result: MethodResult, n_boot: int, seed: int) -> dict[str, A
         "choose_ms": s["choose_ms"],
         "failed_choices": s["failed_choices"],
         "excluded_situations": s["excluded_situations"],
+        "per_situation": per_situation(result.choices) if len(result.choices) else {},
     }
+    if replications and len(replications) > 1:
+        row["replications"] = replication_summary(replications)
     if result.error:
         row["error"] = result.error
     return jsonable(row)
+
+
+def _row_label(row: Mapping[str, Any]) -> str:
+    return row["method"] + (f" ({row['variant']})" if row["variant"] else "")
+
+
+def add_paired_statistics(entry: dict[str, Any], n_boot: int, seed: int) -> None:
+    """``rank_group`` and ``paired_vs_best`` on every row, ``variant_comparisons`` on the entry."""
+    rows = entry["rows"]
+    losses = {_row_label(r): r.get("per_situation") or {} for r in rows}
+    groups = stats.rank_groups(losses)
+    scored = [r for r in rows if groups[_row_label(r)] is not None]
+    best = scored[0] if scored else None  # rows are sorted by mean loss
+    others = [r for r in scored if r is not best]
+    tests = {_row_label(r): stats.paired(losses[_row_label(r)], losses[_row_label(best)], n_boot, seed)
+             for r in others}
+    ps = [t.p if t.p is not None else 1.0 for t in tests.values()]
+    holm = dict(zip(tests, stats.holm(ps))) if ps else {}
+    for r in rows:
+        label = _row_label(r)
+        r["rank_group"] = groups[label]
+        if label in tests:
+            r["paired_vs_best"] = jsonable({"reference": _row_label(best), **tests[label].as_dict(),
+                                            "p_holm": holm[label]})
+    entry["variant_comparisons"] = jsonable(variant_comparisons(rows, n_boot, seed))
+
+
+def variant_comparisons(rows: list[Mapping[str, Any]], n_boot: int, seed: int) -> list[dict[str, Any]]:
+    """Data-efficient minus vanilla, paired over the shared situations, for every learner with both."""
+    by = {(r["method"], r["variant"]): r for r in rows}
+    out = []
+    for (method, variant), de in by.items():
+        vanilla = by.get((method, "vanilla"))
+        if variant != "data_efficient" or vanilla is None:
+            continue
+        t = stats.paired(de.get("per_situation") or {}, vanilla.get("per_situation") or {}, n_boot, seed)
+        better = t.p is not None and t.p < stats.ALPHA and t.mean is not None and t.mean < 0
+        out.append({"method": method, **t.as_dict(), "data_efficient_better": bool(better)})
+    return out
 
 
 def _sort_key(row: Mapping[str, Any]) -> tuple:
@@ -100,10 +184,15 @@ def _sort_key(row: Mapping[str, Any]) -> tuple:
 
 
 def experiment_entry(result: ExperimentResult, n_boot: int, seed: int) -> dict[str, Any]:
-    rows = sorted((leaderboard_row(m, n_boot, seed) for m in result.methods), key=_sort_key)
+    per_rep = [[r.methods[i] for r in result.replications] for i in range(len(result.methods))] \
+        if len(result.replications) > 1 else [None] * len(result.methods)
+    rows = sorted((leaderboard_row(m, n_boot, seed, reps) for m, reps in zip(result.methods, per_rep)),
+                  key=_sort_key)
     entry: dict[str, Any] = {"name": result.name, "rows": rows}
     if result.similarity is not None:
         entry["similarity"] = jsonable(result.similarity)
+    entry["excluded_no_collision_free"] = int(result.excluded_no_collision_free)
+    add_paired_statistics(entry, n_boot, seed)
     return entry
 
 
@@ -135,7 +224,9 @@ def build_leaderboard(suite_name: str, experiments: Iterable[ExperimentResult], 
 # --------------------------------------------------------------------------------------------
 CSV_COLUMNS = ("experiment", "method", "variant", "loss_mean_pct", "loss_median_pct", "loss_ci95_low",
                "loss_ci95_high", "best_goal_rate", "collision_free_rate", "n_test_situations",
-               "failed_choices", "excluded_situations", "fit_s", "choose_ms", "hyperparameters")
+               "failed_choices", "excluded_situations", "fit_s", "choose_ms", "hyperparameters",
+               "rank_group", "diff_vs_best_mean", "diff_vs_best_ci95_low", "diff_vs_best_ci95_high",
+               "diff_vs_best_p", "diff_vs_best_p_holm", "replications_n", "replications_mean", "replications_std")
 
 
 def leaderboard_frame(board: Mapping[str, Any]) -> pd.DataFrame:
@@ -154,8 +245,20 @@ def leaderboard_frame(board: Mapping[str, Any]) -> pd.DataFrame:
                 "excluded_situations": row.get("excluded_situations", 0), "fit_s": row["fit_s"],
                 "choose_ms": row["choose_ms"],
                 "hyperparameters": json.dumps(row["hyperparameters"], sort_keys=True),
+                **_paired_columns(row),
             })
     return pd.DataFrame(out, columns=list(CSV_COLUMNS))
+
+
+def _paired_columns(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The issue-15 CSV columns of one row (empty where a leaderboard predates them)."""
+    pv = row.get("paired_vs_best") or {}
+    ci = pv.get("difference_ci95") or [None, None]
+    reps = row.get("replications") or {}
+    return {"rank_group": row.get("rank_group"), "diff_vs_best_mean": pv.get("difference_mean"),
+            "diff_vs_best_ci95_low": ci[0], "diff_vs_best_ci95_high": ci[1], "diff_vs_best_p": pv.get("p"),
+            "diff_vs_best_p_holm": pv.get("p_holm"), "replications_n": reps.get("n", 1),
+            "replications_mean": reps.get("mean"), "replications_std": reps.get("std")}
 
 
 def _fmt(value: Any, digits: int = 2) -> str:
@@ -166,22 +269,79 @@ def _fmt(value: Any, digits: int = 2) -> str:
     return str(value)
 
 
+def _p(value: Any) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.2g}" if value >= 1e-3 else f"{value:.1e}"
+
+
+def _paired_cell(r: Mapping[str, Any]) -> str:
+    pv = r.get("paired_vs_best")
+    if not pv or pv.get("difference_mean") is None:
+        return "reference" if r.get("rank_group") == 1 and r.get("paired_vs_best") is None else "–"
+    ci = pv.get("difference_ci95")
+    ci_text = f" [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
+    return f"{pv['difference_mean']:+.2f}{ci_text}, p {_p(pv.get('p'))} (Holm {_p(pv.get('p_holm'))})"
+
+
+def _replication_cell(r: Mapping[str, Any]) -> str:
+    reps = r.get("replications")
+    if not reps:
+        return ""
+    per = ", ".join(_fmt(e.get("loss_mean")) for e in reps.get("per_replication", []))
+    return f" | {_fmt(reps.get('mean'))} ± {_fmt(reps.get('std'))} ({per})"
+
+
 def markdown_table(rows: list[Mapping[str, Any]]) -> str:
-    head = ("| method | variant | loss over min % (mean) | median | 95 % CI | best goal | collision free "
-            "| n | failed | hyper-parameters | fit s | choose ms |")
+    with_reps = any(r.get("replications") for r in rows)
+    head = ("| group | method | variant | loss over min % (mean) | median | 95 % CI | Δ vs best (paired) % [95 % CI], p "
+            "| best goal | collision free | n | failed | hyper-parameters | fit s | choose ms |")
+    if with_reps:
+        head += " mean ± std over replications (each) |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         loss = r["loss_over_min_pct"]
         ci = loss.get("ci95")
         ci_text = f"[{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "–"
         hp = ", ".join(f"{k}={v}" for k, v in sorted(r["hyperparameters"].items())) or "–"
+        reps = _replication_cell(r) if with_reps else ""
+        if with_reps and not reps:
+            reps = " | –"
         lines.append(
-            f"| {r['method']} | {r['variant'] or '–'} | {_fmt(loss['mean'])} | {_fmt(loss['median'])} | {ci_text} "
+            f"| {_fmt(r.get('rank_group'))} | {r['method']} | {r['variant'] or '–'} | {_fmt(loss['mean'])} "
+            f"| {_fmt(loss['median'])} | {ci_text} | {_paired_cell(r)} "
             f"| {_fmt(r['best_goal_rate'])} | {_fmt(r['collision_free_rate'])} | {r['n_test_situations']} "
             f"| {r.get('failed_choices', 0)} | {hp.replace('|', '/')} | {_fmt(r['fit_s'], 3)} "
-            f"| {_fmt(r['choose_ms'], 3)} |"
+            f"| {_fmt(r['choose_ms'], 3)}{reps} |"
         )
     return "\n".join(lines)
+
+
+def variant_lines(comparisons: list[Mapping[str, Any]]) -> list[str]:
+    """One line per learner: data-efficient minus vanilla, paired over the same situations."""
+    out = []
+    for c in comparisons:
+        if c.get("difference_mean") is None:
+            out.append(f"- {c['method']}: no shared situations")
+            continue
+        ci = c.get("difference_ci95")
+        ci_text = f" [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else ""
+        verdict = ("data-efficient better" if c.get("data_efficient_better")
+                   else "vanilla better" if (c.get("p") or 1.0) < 0.05 and c["difference_mean"] > 0
+                   else "no significant difference")
+        out.append(f"- {c['method']}: data-efficient − vanilla {c['difference_mean']:+.2f} pp{ci_text}, "
+                   f"Wilcoxon p {_p(c.get('p'))}, n {c['n']}: {verdict}")
+    return out
+
+
+def noise_floor_line(ds: Mapping[str, Any]) -> str | None:
+    """The optimizer's own noise (``dataset.noise_floor_pct``), when the run measured it."""
+    nf = ds.get("noise_floor_pct")
+    if not isinstance(nf, Mapping):
+        return None
+    return (f"Optimizer noise floor (relative final-cost difference from a perturbed start, %): median "
+            f"{_fmt(nf.get('median'))}, 90th percentile {_fmt(nf.get('p90'))}, over {nf.get('n', '–')} "
+            "re-solved (situation, goal) pairs — paired differences below it are optimizer noise.")
 
 
 def leaderboard_markdown(board: Mapping[str, Any]) -> str:
@@ -196,11 +356,32 @@ def leaderboard_markdown(board: Mapping[str, Any]) -> str:
         f"{ds['wall_s']:.1f} s.",
         "",
         "Loss over min = 100 (U_chosen − U_min) / U_min per test situation (lower is better); "
-        "a failed chosen run counts as the situation's worst goal.",
+        "a failed or colliding chosen run counts as the situation's worst collision-free goal.  ",
+        "Group: Holm rank groups at 0.05 (group 1: the best method and those a paired Wilcoxon test "
+        "cannot tell from it; then the same on the rest). Δ vs best: paired difference to the best row "
+        "over the same test situations, seeded bootstrap 95 % interval, Wilcoxon p (Holm-adjusted)."
+        + (f"  \nReplications: {ds['replications']} (every split redrawn per replication; statistics pool "
+           "their situations)." if int(ds.get("replications") or 1) > 1 else ""),
     ]
+    floor = noise_floor_line(ds)
+    if floor:
+        parts += ["", floor]
     for exp in board["experiments"]:
         title = f"## {exp['name']}"
         if exp.get("similarity") is not None:
             title += f" (similarity {exp['similarity']})"
         parts += ["", title, "", markdown_table(exp["rows"])]
+        if exp.get("variant_comparisons"):
+            parts += ["", "Data-efficient vs vanilla (paired over the same test situations):", "",
+                      *variant_lines(exp["variant_comparisons"])]
+        if exp.get("excluded_no_collision_free"):
+            parts += ["", f"{exp['excluded_no_collision_free']} test situation(s) without a collision-free run "
+                          "were excluded from every method's score."]
+        failed = [r for r in exp["rows"] if r.get("error")]  # a failed method's row has no scores: say why
+        if failed:
+            parts.append("")
+            for r in failed:
+                label = r["method"] + (f" ({r['variant']})" if r.get("variant") else "")
+                why = (str(r["error"]).strip().splitlines() or ["failed"])[-1]
+                parts.append(f"- **{label} failed**: {why.replace('|', '/')}")
     return "\n".join(parts) + "\n"
