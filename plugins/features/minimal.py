@@ -3,7 +3,7 @@
 Every feature is computed from the situation, its goal set and the straight-line trajectories
 ξ̄_g from the start ξ[0] to each goal q_g (``FeatureContext.straight_lines``, shape (G, T, n)),
 never from an optimizer's result. With x_b(q) the world centre and r_b the radius of body sphere b
-(``robot.chain``), sdf the scene's signed distance and c the CHOMP obstacle potential of DESIGN §5
+(``robot.chain``), sdf the scene's signed distance and c the CHOMP obstacle potential of docs/design.md §5
 (:func:`harness.world.potential.obstacle_potential`, clearance ε) on the sphere clearance
 d_b(q) = sdf(x_b(q)) − r_b:
 

@@ -1,4 +1,4 @@
-"""The arc-length weighted obstacle functional on waypoints, and its exact gradient (DESIGN §5).
+"""The arc-length weighted obstacle functional on waypoints, and its exact gradient (docs/design.md §5).
 
 Zucker et al. (IJRR 2013, eq. 14) integrate the workspace cost c of every body point b along the
 path it sweeps, f_obs = Σ_b ∫ c(x_b) ‖ẋ_b‖ dt, so that moving fast through an obstacle does not
@@ -14,7 +14,7 @@ workspace force on x_t
 
 which at an interior waypoint is F_t = w_t ∇c_t - ½(c_{t+1} - c_{t-1}) ū_t - c̄_t w_t κ_t with
 ū, c̄ the neighbours' means and κ_t = (u_{t+1} - u_{t-1}) / (2 w_t) the discrete curvature: as
-dt -> 0 this is the functional gradient ‖ẋ‖ [(I - x̂'x̂'ᵀ) ∇c - c κ] of DESIGN §5 times dt. Being
+dt -> 0 this is the functional gradient ‖ẋ‖ [(I - x̂'x̂'ᵀ) ∇c - c κ] of docs/design.md §5 times dt. Being
 the exact gradient of what is minimised, it passes a finite-difference check and makes the cost
 decrease for small enough steps. The waypoint gradient is Σ_b J_bᵀ F_b.
 

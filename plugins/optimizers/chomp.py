@@ -1,4 +1,4 @@
-"""CHOMP with a fixed goal (Zucker et al., IJRR 2013; paper §2.1 eq. 1-2; DESIGN §5).
+"""CHOMP with a fixed goal (Zucker et al., IJRR 2013; paper §2.1 eq. 1-2; docs/design.md §5).
 
 U[ξ] = λ f_prior[ξ] + w f_obs[ξ] is minimised over the interior waypoints of a (T, n) trajectory
 from ``problem.start`` to ``problem.goal`` by covariant steps ξ ← ξ - (1/η) A⁻¹ ∇U
@@ -64,7 +64,7 @@ class Chomp(Optimizer):
         goal costs spread only 14 % per situation (43 % at 0.1); 0.05 leaves more results in
         collision (95 % free against 98 %).
     max_iterations : int, default=200
-        Update budget (DESIGN §8 "up to 200 iterations"; MoveIt ``ChompParameters``: 50,
+        Update budget (docs/design.md §8 "up to 200 iterations"; MoveIt ``ChompParameters``: 50,
         panda ``chomp_planning.yaml``: 500). Runs from straight lines need 27 (median), 65 (90th
         percentile), 194 (max of 217).
     joint_update_limit : float, default=0.1
@@ -72,7 +72,7 @@ class Chomp(Optimizer):
         update is scaled down to respect it (MoveIt scales each joint's column; one common scale
         keeps the Goal Set CHOMP step in the constraint's tangent space).
     n_waypoints : int, default=64
-        T, rows of the trajectory including start and goal (DESIGN §8).
+        T, rows of the trajectory including start and goal (docs/design.md §8).
     convergence_tolerance : float, default=1e-3
         Stop when |U_k - U_{k-1}| <= tol |U_{k-1}| (and, for Goal Set CHOMP, |h| <= 1e-3).
         Measured: final costs are then 2.6 % (median) above those at 1e-5, and choosing the best
@@ -106,7 +106,7 @@ class Chomp(Optimizer):
     every update (the update's A⁻¹ smoothing keeps clipped trajectories smooth in practice);
     Goal Set CHOMP holds a goal joint at its limit through the constraint instead (see
     :func:`~harness_plugins.optimizers.goalset_chomp.projected_step`). Self-collision is not part
-    of U (DESIGN §5); the final python-fcl verdict does include it.
+    of U (docs/design.md §5); the final python-fcl verdict does include it.
     """
 
     name = "chomp"

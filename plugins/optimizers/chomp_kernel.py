@@ -1,9 +1,10 @@
-"""Fused numba kernel for CHOMP's obstacle cost and gradient (DESIGN §5, §8).
+"""Fused numba kernel for CHOMP's obstacle cost and gradient (docs/design.md §5, §8).
 
 One call does, for every waypoint of a (T, n) trajectory: forward kinematics of the serial revolute
 chain (:class:`harness.world.robot.KinematicChain`), the body-sphere centres, the exact SDF of the
-scene's boxes and capped cylinders (:class:`harness.world.scene.SceneArrays`; the same formulas and
-tie-breaking as :mod:`harness.world.scene`), the three-piece potential of
+scene's boxes and capped cylinders (:class:`harness.world.scene.SceneArrays`) -- these three from
+the shared kernels of :mod:`harness.world.kernels`, held to :mod:`harness.world.scene` and
+pinocchio by the tests --, the three-piece potential of
 :mod:`harness.world.potential`, the arc-length weights and the curvature term, and finally the
 joint-space gradient. It returns exactly what :class:`~harness_plugins.optimizers.chomp_reference.
 ReferenceObstacleCost` returns (tested to 1e-8 relative), only about two orders of magnitude faster.
@@ -37,143 +38,7 @@ import numpy as np
 from harness_plugins.optimizers.arc_length import TANGENT_EPS
 from numba import njit
 
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _box_sdf(R, c, half, b, p0, p1, p2):
-    """Exact SDF of box ``b`` at (p0, p1, p2) and its world gradient (d, g0, g1, g2).
-
-    R world-from-local rotations, c centres, half half-extents (arrays of all boxes; indexing them
-    instead of slicing avoids creating array views in the innermost loop).
-    """
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
-    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
-    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
-    s0 = 1.0 if l0 >= 0.0 else -1.0
-    s1 = 1.0 if l1 >= 0.0 else -1.0
-    s2 = 1.0 if l2 >= 0.0 else -1.0
-    q0 = abs(l0) - half[b, 0]
-    q1 = abs(l1) - half[b, 1]
-    q2 = abs(l2) - half[b, 2]
-    o0 = max(q0, 0.0)
-    o1 = max(q1, 0.0)
-    o2 = max(q2, 0.0)
-    dout = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
-    if dout > 0.0:
-        g0 = s0 * o0 / dout
-        g1 = s1 * o1 / dout
-        g2 = s2 * o2 / dout
-        d = dout
-    else:
-        # deepest face, the first one on ties (np.argmax in harness.world.scene)
-        g0 = g1 = g2 = 0.0
-        if q0 >= q1 and q0 >= q2:
-            g0 = s0
-            d = q0
-        elif q1 >= q2:
-            g1 = s1
-            d = q1
-        else:
-            g2 = s2
-            d = q2
-    return (d,
-            R[b, 0, 0] * g0 + R[b, 0, 1] * g1 + R[b, 0, 2] * g2,
-            R[b, 1, 0] * g0 + R[b, 1, 1] * g1 + R[b, 1, 2] * g2,
-            R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * g2)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
-    """Exact SDF of capped cylinder ``b`` (axis = local z) and its world gradient (d, g0, g1, g2)."""
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
-    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
-    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
-    rho = np.sqrt(l0 * l0 + l1 * l1)
-    if rho > 1e-12:
-        u0 = l0 / rho
-        u1 = l1 / rho
-    else:
-        u0 = 1.0
-        u1 = 0.0
-    sz = 1.0 if l2 >= 0.0 else -1.0
-    q0 = rho - radius[b]
-    q1 = abs(l2) - half_height[b]
-    o0 = max(q0, 0.0)
-    o1 = max(q1, 0.0)
-    dout = np.sqrt(o0 * o0 + o1 * o1)
-    if dout > 0.0:
-        gr = o0 / dout
-        gz = o1 / dout * sz
-        d = dout
-    elif q0 >= q1:
-        gr = 1.0
-        gz = 0.0
-        d = q0
-    else:
-        gr = 0.0
-        gz = sz
-        d = q1
-    g0 = gr * u0
-    g1 = gr * u1
-    return (d,
-            R[b, 0, 0] * g0 + R[b, 0, 1] * g1 + R[b, 0, 2] * gz,
-            R[b, 1, 0] * g0 + R[b, 1, 1] * g1 + R[b, 1, 2] * gz,
-            R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * gz)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _forward_kinematics(q, parent, placement, axis, Rw, ow, zw, t):
-    """World rotation Rw (n,3,3), origin ow[t] (n,3) and axis zw[t] (n,3) of every joint at q."""
-    n = q.shape[0]
-    for k in range(n):
-        j = parent[k]
-        # M = R_parent @ placement rotation (kept in Rw[k] until the joint rotation is applied),
-        # o = R_parent @ placement translation + o_parent
-        for i in range(3):
-            if j < 0:
-                for m in range(3):
-                    Rw[k, i, m] = placement[k, i, m]
-                ow[t, k, i] = placement[k, i, 3]
-            else:
-                for m in range(3):
-                    Rw[k, i, m] = (Rw[j, i, 0] * placement[k, 0, m] + Rw[j, i, 1] * placement[k, 1, m]
-                                   + Rw[j, i, 2] * placement[k, 2, m])
-                ow[t, k, i] = (Rw[j, i, 0] * placement[k, 0, 3] + Rw[j, i, 1] * placement[k, 1, 3]
-                               + Rw[j, i, 2] * placement[k, 2, 3] + ow[t, j, i])
-        a0, a1, a2 = axis[k, 0], axis[k, 1], axis[k, 2]
-        ct = np.cos(q[k])
-        st = np.sin(q[k])
-        if a0 == 0.0 and a1 == 0.0:
-            # the usual case (URDF revolute joints about their z axis): R = M Rz(±q), z = ±M e_z
-            st = st * a2
-            for i in range(3):
-                m0, m1 = Rw[k, i, 0], Rw[k, i, 1]
-                Rw[k, i, 0] = m0 * ct + m1 * st
-                Rw[k, i, 1] = m1 * ct - m0 * st
-                zw[t, k, i] = Rw[k, i, 2] * a2
-            continue
-        vt = 1.0 - ct
-        # Rodrigues: rotation by q about the joint axis, in the joint frame
-        r00 = ct + a0 * a0 * vt
-        r01 = a0 * a1 * vt - a2 * st
-        r02 = a0 * a2 * vt + a1 * st
-        r10 = a1 * a0 * vt + a2 * st
-        r11 = ct + a1 * a1 * vt
-        r12 = a1 * a2 * vt - a0 * st
-        r20 = a2 * a0 * vt - a1 * st
-        r21 = a2 * a1 * vt + a0 * st
-        r22 = ct + a2 * a2 * vt
-        for i in range(3):
-            m0, m1, m2 = Rw[k, i, 0], Rw[k, i, 1], Rw[k, i, 2]
-            Rw[k, i, 0] = m0 * r00 + m1 * r10 + m2 * r20
-            Rw[k, i, 1] = m0 * r01 + m1 * r11 + m2 * r21
-            Rw[k, i, 2] = m0 * r02 + m1 * r12 + m2 * r22
-            zw[t, k, i] = m0 * a0 + m1 * a1 + m2 * a2
+from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, sphere_center
 
 
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
@@ -219,7 +84,7 @@ def obstacle_cost_and_gradient(
     # ---- kinematics, distances and potentials
     for t in range(T):
         Rw = Rw_all[t]
-        _forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
+        forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
         # distance of each primitive from joint k's sphere group: the SDF at the group's centre (the
         # SDF is 1-Lipschitz, so a sphere ρ from the centre is at least sdf(centre) - ρ from the
         # primitive); inf = the whole group is out of reach. Between waypoints the centre moves by
@@ -243,7 +108,7 @@ def obstacle_cost_and_gradient(
                 box_bound_lo[k, b] -= step
                 box_near[k, b] = np.inf
                 if box_bound_lo[k, b] <= reach:
-                    dg = _box_sdf(box_R, box_p, box_half, b, gc0, gc1, gc2)[0]
+                    dg = box_sdf(box_R, box_p, box_half, b, gc0, gc1, gc2)[0]
                     box_bound_lo[k, b] = dg
                     if dg <= reach:
                         box_near[k, b] = dg
@@ -251,7 +116,7 @@ def obstacle_cost_and_gradient(
                 cyl_bound_lo[k, b] -= step
                 cyl_near[k, b] = np.inf
                 if cyl_bound_lo[k, b] <= reach:
-                    dg = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
+                    dg = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
                     cyl_bound_lo[k, b] = dg
                     if dg <= reach:
                         cyl_near[k, b] = dg
@@ -275,9 +140,7 @@ def obstacle_cost_and_gradient(
             if group_closest[j] > horizon:
                 X[t, s, 0] = np.nan
                 continue
-            p0 = Rw[j, 0, 0] * sphere_offset[s, 0] + Rw[j, 0, 1] * sphere_offset[s, 1] + Rw[j, 0, 2] * sphere_offset[s, 2] + Ow[t, j, 0]
-            p1 = Rw[j, 1, 0] * sphere_offset[s, 0] + Rw[j, 1, 1] * sphere_offset[s, 1] + Rw[j, 1, 2] * sphere_offset[s, 2] + Ow[t, j, 1]
-            p2 = Rw[j, 2, 0] * sphere_offset[s, 0] + Rw[j, 2, 1] * sphere_offset[s, 1] + Rw[j, 2, 2] * sphere_offset[s, 2] + Ow[t, j, 2]
+            p0, p1, p2 = sphere_center(Rw, Ow, t, j, sphere_offset, s)
             X[t, s, 0] = p0
             X[t, s, 1] = p1
             X[t, s, 2] = p2
@@ -294,7 +157,7 @@ def obstacle_cost_and_gradient(
                 lim = box_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d, g0, g1, g2 = _box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
+                d, g0, g1, g2 = box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
                     best, gb0, gb1, gb2 = d, g0, g1, g2
             for b in range(nc):
@@ -306,7 +169,7 @@ def obstacle_cost_and_gradient(
                 lim = cyl_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d, g0, g1, g2 = _cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
+                d, g0, g1, g2 = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
                 if d < best:
                     best, gb0, gb1, gb2 = d, g0, g1, g2
             d = best - sphere_radius[s]
@@ -331,9 +194,7 @@ def obstacle_cost_and_gradient(
         j = sphere_joint[s]
         for t in range(max(first[s] - 3, 0), min(last[s] + 4, T)):
             if np.isnan(X[t, s, 0]):
-                for i in range(3):
-                    X[t, s, i] = (Rw_all[t, j, i, 0] * sphere_offset[s, 0] + Rw_all[t, j, i, 1] * sphere_offset[s, 1]
-                                  + Rw_all[t, j, i, 2] * sphere_offset[s, 2] + Ow[t, j, i])
+                X[t, s, 0], X[t, s, 1], X[t, s, 2] = sphere_center(Rw_all[t], Ow, t, j, sphere_offset, s)
         for t in range(max(first[s] - 2, 0), min(last[s] + 3, T)):
             a = max(t - 1, 0)
             b = min(t + 1, T - 1)

@@ -1,4 +1,4 @@
-"""Plain reference implementation of CHOMP's obstacle cost and gradient (DESIGN §5, §8).
+"""Plain reference implementation of CHOMP's obstacle cost and gradient (docs/design.md §5, §8).
 
 No tricks: every waypoint goes through pinocchio (:meth:`Robot.sphere_centers`,
 :meth:`Robot.sphere_jacobians`) and the scene's vectorised SDF

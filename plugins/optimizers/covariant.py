@@ -1,4 +1,4 @@
-"""The covariant gradient descent loop shared by CHOMP and Goal Set CHOMP (paper eq. 2; DESIGN §5).
+"""The covariant gradient descent loop shared by CHOMP and Goal Set CHOMP (paper eq. 2; docs/design.md §5).
 
 One iteration evaluates U[ξ] = λ f_prior[ξ] + w f_obs[ξ] and its gradient, turns the gradient into
 a step in the metric A (``step``: the plain CHOMP update or the Goal Set CHOMP projected update),

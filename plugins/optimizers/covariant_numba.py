@@ -1,4 +1,4 @@
-"""The covariant descent loop compiled with numba around the obstacle kernel (DESIGN §8).
+"""The covariant descent loop compiled with numba around the obstacle kernel (docs/design.md §8).
 
 Same algorithm, same order of operations as :func:`~harness_plugins.optimizers.covariant.
 covariant_descent` with :func:`~harness_plugins.optimizers.covariant.chomp_step` (fixed goal) or
@@ -20,13 +20,11 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from harness_plugins.optimizers.chomp_kernel import (
-    _forward_kinematics,
-    chain_arguments,
-    obstacle_cost_and_gradient,
-)
+from harness_plugins.optimizers.chomp_kernel import chain_arguments, obstacle_cost_and_gradient
 from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
+
+from harness.world.kernels import forward_kinematics
 
 CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
 # |h| the loop must reach before it may declare convergence (Goal Set CHOMP's final projection
@@ -74,7 +72,7 @@ def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_place
     Rw = np.empty((n, 3, 3))
     Ow = np.empty((1, n, 3))
     Zw = np.empty((1, n, 3))
-    _forward_kinematics(q, parent, placement, axis, Rw, Ow, Zw, 0)
+    forward_kinematics(q, parent, placement, axis, Rw, Ow, Zw, 0)
     j = grasp_joint
     R = np.empty((3, 3))
     p = np.empty(3)

@@ -1,4 +1,4 @@
-"""Goal Set CHOMP (Dragan, Ratliff & Srinivasa, ICRA 2011; paper §2.1 eq. 2; DESIGN §5).
+"""Goal Set CHOMP (Dragan, Ratliff & Srinivasa, ICRA 2011; paper §2.1 eq. 2; docs/design.md §5).
 
 The last waypoint is free but constrained to the goal set, h(ξ[T-1]) = 0, here the grasp region of
 :class:`harness.world.goalset.GraspRegion` (5 equations, the yaw about the bottle axis free). The

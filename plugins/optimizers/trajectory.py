@@ -1,4 +1,4 @@
-"""Waypoint trajectories and the CHOMP smoothness prior (DESIGN §5; Zucker et al., IJRR 2013, §II-A).
+"""Waypoint trajectories and the CHOMP smoothness prior (docs/design.md §5; Zucker et al., IJRR 2013, §II-A).
 
 A trajectory is a (T, n) array ξ: row 0 is the fixed start, row T-1 the goal. Time runs over
 [0, 1] with step ``dt = 1 / (T - 1)``, and the prior is the sum of squared velocities
