@@ -1,6 +1,6 @@
 """``harness run``: suite -> situations -> goal sets -> experience -> features -> methods -> outputs.
 
-Each stage is a function of its inputs and the suite's seeds (DESIGN §2). Only the experience
+Each stage is a function of its inputs and the suite's seeds (docs/design.md §2). Only the experience
 (optimizer runs) and the goal sets (IK) are cached; everything after them is recomputed.
 """
 
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import GoalTable
+from harness.api import GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
 from harness.errors import BadInputError
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.suite import Suite, load_suite
@@ -56,14 +56,13 @@ def _feature_plugins(suite: Suite, plugins: PluginManager) -> list[tuple[str, An
 
 def _n_waypoints(suite: Suite, plugins: PluginManager) -> int:
     opt = plugins.create("optimizers", suite.optimizer.plugin, **suite.optimizer.params)
-    return int(getattr(opt, "n_waypoints", 64))
+    return optimizer_n_waypoints(opt)
 
 
 def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process", workers=None,
               scheduler=None, fresh: bool = False, plugins: PluginManager | None = None) -> RunResult:
+    from harness.evaluation import pool_replications
     from harness.executors import make_executor
-    from harness.experience import build_experience, make_spec
-    from harness.features import build_feature_table
     from harness.report import write_outputs
     from harness.store import Store, default_cache_dir
     from harness.world.robot import available_robots, load_robot
@@ -89,69 +88,140 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         log.info("stage %s: %.1f s", name, stages[name])
 
     robot = load_robot(suite.robot)
-    grasp_height = suite.task.goal_set.grasp_height
     store = Store.open(cache)
+    reps: list[_Replication] = []
     try:
         with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
-            worlds = build_worlds(suite, robot, cache, executor=ex)
-            stage("situations_and_goal_sets")
-            redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
-            if redrawn:
-                log.info("%d situations were redrawn for having fewer than %d goals", redrawn,
-                         suite.task.goal_set.min_goals)
-            specs = [
-                make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
-                for split in worlds for w in worlds[split] for goal in w.goal_set.goals
-            ]
-            runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
-                                             retries=suite.execution.retries)
-            stage("experience")
-            from harness.noise_floor import measure_noise_floor
-
-            noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
-                                              _n_waypoints(suite, plugins), seed=suite.report.seed)
-            stage("noise_floor")
-            features = build_feature_table(
-                [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
-                robot, feature_plugins, _n_waypoints(suite, plugins),
-            )
-            table = features.merge(
-                runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
-                on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
-            )
-            stage("features")
-            runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
-            experiments = [
-                _run_experiment(exp, suite, table, plugins, method_factories, runner, store)
-                for exp in suite.experiments
-            ]
-        stage("methods")
+            for r in range(suite.replications):
+                if suite.replications > 1:
+                    log.info("replication %d of %d", r + 1, suite.replications)
+                reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
+                                       opt_params, feature_plugins, method_factories, stage))
+        first = reps[0]
+        experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
         images = None
         if suite.report.render and suite.report.figures:
             from harness.report.render import report_images
 
-            images = report_images(worlds, runs, experiments, store, robot, suite)
+            # pictures show situations of replication 0 (situation ids repeat across replications)
+            images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
             stage("renders")
         from harness.report.explore import collect_report_data  # report browser, OMPL progress
 
-        report_data = collect_report_data(worlds, runs, experiments, store, robot, suite, images)
+        report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images)
     finally:
         store.close()
 
+    summaries = [rep.summary for rep in reps]
+    failures: dict[str, int] = {}
+    for sm in summaries:
+        for k, v in dict(sm.failures).items():
+            failures[k] = failures.get(k, 0) + v
     dataset = {
-        "situations": {split: len(ws) for split, ws in worlds.items()},
-        "optimizer_runs": summary.optimizer_runs,
-        "cached_runs": summary.cached_runs,
+        "situations": {split: len(ws) for split, ws in first.worlds.items()},
+        "optimizer_runs": sum(sm.optimizer_runs for sm in summaries),
+        "cached_runs": sum(sm.cached_runs for sm in summaries),
         "wall_s": round(time.monotonic() - t0, 2),
-        "experience_wall_s": round(summary.wall_s, 2),
-        "failures": dict(summary.failures),
+        "experience_wall_s": round(sum(sm.wall_s for sm in summaries), 2),
+        "failures": failures,
         "stages_s": stages,
-        "noise_floor_pct": noise_floor,
+        "noise_floor_pct": first.noise_floor,
+        "replications": suite.replications,
     }
+    runs = _stack([rep.runs for rep in reps])
+    table = _stack([rep.table for rep in reps])
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
                                 figures=suite.report.figures, extra_images=images, report_data=report_data)
-    failed = sum(summary.failures.values()) + sum(m.error is not None for e in experiments for m in e.methods)
+    failed = sum(failures.values()) + sum(m.error is not None for e in experiments for m in e.methods)
     return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
+
+
+# ---------------------------------------------------------------------------------------------
+# Replications (issue 15 item 2)
+# ---------------------------------------------------------------------------------------------
+def replication_seed(seed: int, replication: int) -> int:
+    """The seed of a split in ``replication``: the suite's own seed for replication 0 (so existing
+    caches and baselines stay valid), else the first 32-bit word of ``SeedSequence([seed, r])`` —
+    independent streams per (split seed, replication), the same on every machine."""
+    if replication == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(replication)]).generate_state(1, dtype=np.uint32)[0])
+
+
+def replication_suite(suite: Suite, replication: int) -> Suite:
+    """The suite with every split's seed replaced by :func:`replication_seed` (replication 0: itself)."""
+    if replication == 0:
+        return suite
+    splits = {name: spec.model_copy(update={"seed": replication_seed(spec.seed, replication)})
+              for name, spec in suite.splits.items()}
+    return suite.model_copy(update={"splits": splits})
+
+
+@dataclass
+class _Replication:
+    worlds: dict
+    runs: pd.DataFrame
+    summary: Any
+    table: pd.DataFrame
+    experiments: list
+    noise_floor: dict | None
+
+
+def _stack(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """Replications' tables one under the other, a ``replication`` column telling them apart."""
+    if len(frames) == 1:
+        return frames[0]
+    return pd.concat([f.assign(replication=r) for r, f in enumerate(frames)], ignore_index=True)
+
+
+def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fresh: bool, plugins,
+               opt_params: dict, feature_plugins, method_factories, stage) -> _Replication:
+    """Situations -> goal sets -> experience -> features -> methods for one replication's suite."""
+    from harness.experience import build_experience, make_spec
+    from harness.features import build_feature_table
+
+    tag = f"[replication {replication}] " if replication else ""
+    grasp_height = suite.task.goal_set.grasp_height
+    worlds = build_worlds(suite, robot, cache, executor=ex)
+    stage(_stage_name("situations_and_goal_sets", replication))
+    redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
+    if redrawn:
+        log.info("%s%d situations were redrawn for having fewer than %d goals", tag, redrawn,
+                 suite.task.goal_set.min_goals)
+    specs = [
+        make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
+        for split in worlds for w in worlds[split] for goal in w.goal_set.goals
+    ]
+    runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
+                                     retries=suite.execution.retries)
+    stage(_stage_name("experience", replication))
+    noise_floor = None
+    if replication == 0:  # the optimizer's noise is a property of the optimizer, measured once
+        from harness.noise_floor import measure_noise_floor
+
+        noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
+                                          _n_waypoints(suite, plugins), seed=suite.report.seed)
+        stage("noise_floor")
+    features = build_feature_table(
+        [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
+        robot, feature_plugins, _n_waypoints(suite, plugins),
+    )
+    table = features.merge(
+        runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
+        on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
+    )
+    stage(_stage_name("features", replication))
+    runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
+    experiments = [
+        _run_experiment(exp, suite, table, plugins, method_factories, runner, store, replication)
+        for exp in suite.experiments
+    ]
+    stage(_stage_name("methods", replication))
+    return _Replication(worlds, runs, summary, table, experiments, noise_floor)
+
+
+def _stage_name(name: str, replication: int) -> str:
+    return name if replication == 0 else f"{name}_r{replication}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,7 +236,7 @@ def _method_plan(suite: Suite, plugins: PluginManager) -> dict[str, Any]:
 
 
 def _variants_of(factory, method_spec) -> list[str | None]:
-    declared = tuple(getattr(factory, "variants", (None,)))
+    declared = learner_variants(factory)
     if method_spec.variants is None:
         return list(declared)
     bad = [v for v in method_spec.variants if v not in declared]
@@ -178,7 +248,7 @@ def _variants_of(factory, method_spec) -> list[str | None]:
     return list(method_spec.variants)
 
 
-def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store):
+def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store, replication: int = 0):
     from harness.evaluation import MethodRun, evaluate_experiment
     from harness.features import domain_adapt
 
@@ -198,12 +268,12 @@ def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, 
     for m in suite.methods_of(exp):
         factory = factories[m.learner]
         for variant in _variants_of(factory, m):
-            grid = factory.hyperparameter_grid(variant) if hasattr(factory, "hyperparameter_grid") else {}
+            grid = learner_grid(factory, variant)
             grid = {k: v for k, v in grid.items() if k not in m.params}  # a fixed parameter is not searched
             methods.append((factory, MethodRun(m.learner, variant, dict(m.params), grid)))
     return evaluate_experiment(
         exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
-        runner, seed=suite.report.seed, goal_counts=exp.goal_counts,
+        runner, seed=suite.report.seed, goal_counts=exp.goal_counts, replication=replication,
     )
 
 

@@ -188,6 +188,9 @@ class Suite(Strict):
     methods: list[MethodSpec] = Field(default_factory=list)
     execution: ExecutionSpec = ExecutionSpec()
     report: ReportSpec = ReportSpec()
+    replications: int = Field(1, ge=1, le=100, description=(
+        "issue 15: run the pipeline N times, every split redrawn from seeds derived from its own "
+        "(replication 0 uses the suite's seeds; see harness/pipeline.py replication_seed)"))
 
     @model_validator(mode="after")
     def _experiments_have_methods(self):

@@ -297,6 +297,8 @@ def fig6_truncation(result: ExperimentResult) -> Figure | None:
 def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, Any],
                    runs: pd.DataFrame | None, polar_situation: str | None) -> dict[str, bytes]:
     """Every figure whose data exists, as ``{file name: PNG bytes}``."""
+    if runs is not None and "replication" in runs.columns:  # situation ids repeat across replications
+        runs = runs[runs["replication"] == 0]
     rows = {e["name"]: e["rows"] for e in board["experiments"]}
     main = [(e.name, rows[e.name]) for e in experiments if e.similarity is None]
     similar = [(float(e.similarity), e.name, rows[e.name]) for e in experiments if e.similarity is not None]
