@@ -1,4 +1,4 @@
-"""Experience throughput: optimizer runs/s of serial vs process executors (DESIGN §8, issue 5 item 7).
+"""Experience throughput: optimizer runs/s of serial vs process executors (docs/design.md §8, issue 5 item 7).
 
 Workload: 500 real Goal Set CHOMP runs (default parameters: 64 waypoints, up to 200 iterations)
 on sampled Panda situations with IK-solved goal sets, from a cold cache, through the real store

@@ -1,4 +1,4 @@
-"""Speed of the minimal features (DESIGN §8: measured here, never asserted in tests).
+"""Speed of the minimal features (docs/design.md §8: measured here, never asserted in tests).
 
 One cluttered situation: a bottle, three obstacles, 16 yaw samples (9 kept goals), 64 waypoints.
 Run with ``python -m pytest benchmarks/test_features_bench.py``.

@@ -1,4 +1,4 @@
-"""Speed of the goal-set stage and of the methods stage's expensive parts (DESIGN §8: the Fig. 9 main
+"""Speed of the goal-set stage and of the methods stage's expensive parts (docs/design.md §8: the Fig. 9 main
 experiment from a cold cache in 60 s; measured here, never asserted in tests).
 
 * ``build_worlds`` for 48 situations of the Fig. 9 training split, in the driver and through a

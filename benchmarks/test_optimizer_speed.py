@@ -1,4 +1,4 @@
-"""Optimizer speed (DESIGN §8, issue 4 item 6): measured here, never asserted.
+"""Optimizer speed (docs/design.md §8, issue 4 item 6): measured here, never asserted.
 
 Panda with its full sphere model (59 spheres), 64 waypoints, a cluttered table-top scene (the
 suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default parameters.

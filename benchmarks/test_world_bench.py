@@ -1,4 +1,4 @@
-"""Speed of the world model (DESIGN §8: measured here, never asserted in tests).
+"""Speed of the world model (docs/design.md §8: measured here, never asserted in tests).
 
 Goal-set construction for the Fig. 9 training split (16 yaws, the main suite builds ~230 of these),
 the SDF at every sphere of a 64-waypoint trajectory, and the dense fcl check of a trajectory.

@@ -1,4 +1,4 @@
-"""The evaluation protocol: fit on train, tune on validation, choose on test, score (DESIGN §5).
+"""The evaluation protocol: fit on train, tune on validation, choose on test, score (docs/design.md §5).
 
 Per test situation the metric is the paper's loss over the minimum (§4.3, Fig. 9 left),
 
@@ -528,7 +528,7 @@ def _criterion(factory: Factory, variant: str | None) -> str:
 def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
                     grid: Mapping[str, Sequence[Any]], train: GoalTable, validation: GoalTable | None,
                     test: GoalTable, runner: Runner | None, seed: int) -> MethodResult:
-    """Tune, fit and test one method (issue 7 item 2; DESIGN §5 metric).
+    """Tune, fit and test one method (issue 7 item 2; docs/design.md §5 metric).
 
     Every combination of ``grid`` (``itertools.product`` in the grid's order) is built as
     ``factory(variant=variant, **params, **combo)``, fitted on ``train`` and scored by its mean loss

@@ -1,4 +1,4 @@
-"""Where optimizer runs execute: ``serial``, ``process`` (default) or ``dask`` (DESIGN §7).
+"""Where optimizer runs execute: ``serial``, ``process`` (default) or ``dask`` (docs/design.md §7).
 
 Every executor has the same contract::
 

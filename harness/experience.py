@@ -2,7 +2,7 @@
 
 This is the paper's training data (Dragan, Gordon & Srinivasa 2011, §3: the final cost U of the
 optimizer started at each goal of each situation) and the only expensive step of a suite, so it is
-content-addressed, cached, resumable and parallel (DESIGN §2, §7):
+content-addressed, cached, resumable and parallel (docs/design.md §2, §7):
 
 * :func:`make_spec` turns (situation, goal, optimizer) into a picklable :class:`RunSpec` whose
   ``key`` is the SHA-256 of canonical JSON of everything the result depends on (:func:`run_key`).
@@ -83,7 +83,7 @@ def init_label(init: np.ndarray | None) -> str:
 
 def run_key(situation_key: str, goal_q, yaw_index: int, optimizer: str, optimizer_version: str,
             params: dict, init: np.ndarray | None, *, grasp_height: float = 0.0) -> str:
-    """Content address of one optimizer run (DESIGN §7): SHA-256 hex of canonical JSON.
+    """Content address of one optimizer run (docs/design.md §7): SHA-256 hex of canonical JSON.
 
     The situation enters through its own key (geometry, robot and start only, never its split or
     index), the goal through its configuration and yaw index, the optimizer through its name,

@@ -1,4 +1,4 @@
-"""The feature table and domain adaptation (paper §3.1, DESIGN §5).
+"""The feature table and domain adaptation (paper §3.1, docs/design.md §5).
 
 Features are computed from the situation, its goal set and the straight-line trajectories only,
 never from an optimizer's result, so they exist before anything is optimised. The core knows no

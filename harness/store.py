@@ -1,4 +1,4 @@
-"""The experience store: one SQLite row per finished optimizer run plus a ``.npz`` trajectory (DESIGN §7).
+"""The experience store: one SQLite row per finished optimizer run plus a ``.npz`` trajectory (docs/design.md §7).
 
 Layout of a cache directory::
 

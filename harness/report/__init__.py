@@ -1,4 +1,4 @@
-"""Run-directory outputs: leaderboards, figures, the HTML report, compare, OMPL export (DESIGN §6).
+"""Run-directory outputs: leaderboards, figures, the HTML report, compare, OMPL export (docs/design.md §6).
 
 ``write_outputs`` is imported lazily so that ``harness compare`` does not pay for matplotlib.
 """

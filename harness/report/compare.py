@@ -1,4 +1,4 @@
-"""``harness compare BASE.json NEW.json``: regression tracking between two leaderboards (DESIGN §6).
+"""``harness compare BASE.json NEW.json``: regression tracking between two leaderboards (docs/design.md §6).
 
 Rows are matched on (experiment, method, variant). Each metric has a direction and a tolerance;
 a metric that moved the wrong way by more than its tolerance is a regression, and so is a row

@@ -1,4 +1,4 @@
-"""``report.html``: one self-contained page (DESIGN §6) — tables, the figures embedded as base64
+"""``report.html``: one self-contained page (docs/design.md §6) — tables, the figures embedded as base64
 PNG, the suite that produced it and the versions of everything involved. No external resource is
 referenced, so the file can be mailed, archived or opened offline."""
 

@@ -1,4 +1,4 @@
-"""Leaderboards: ``leaderboard.json`` (schema 1, DESIGN §6), its Markdown and CSV forms.
+"""Leaderboards: ``leaderboard.json`` (schema 1, docs/design.md §6), its Markdown and CSV forms.
 
 ``leaderboard.json`` is a contract users' scripts and CI depend on; its JSON Schema lives in
 ``harness/schemas/leaderboard.schema.json`` and every written leaderboard is validated against it.
@@ -115,7 +115,7 @@ def replication_summary(results: list[MethodResult]) -> dict[str, Any]:
 
 def leaderboard_row(result: MethodResult, n_boot: int, seed: int,
                     replications: list[MethodResult] | None = None) -> dict[str, Any]:
-    """One method's row: DESIGN §6 fields, then ``failed_choices``, ``excluded_situations``,
+    """One method's row: docs/design.md §6 fields, then ``failed_choices``, ``excluded_situations``,
     ``per_situation`` and (more than one replication) ``replications``."""
     s = summarize(result.choices, n_boot, seed)
     row = {

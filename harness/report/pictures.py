@@ -53,7 +53,7 @@ def _as_q(value) -> np.ndarray:
 def situation_goals(situation, runs=None, goal_set=None):
     """The goals of one situation with the final cost Goal Set CHOMP reached from each.
 
-    Costs come from the straight-line runs in ``runs`` (the run table, DESIGN §6) whose
+    Costs come from the straight-line runs in ``runs`` (the run table, docs/design.md §6) whose
     ``situation_id`` and ``situation_key`` match ``situation``; a failed run's cost is NaN.
     Without such runs the goals come from ``goal_set`` with NaN costs.
 

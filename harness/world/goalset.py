@@ -1,6 +1,6 @@
 """The goal set of the bottle task: a side grasp's Workspace Goal Region, discretised in yaw.
 
-Paper §3 (the bottle can be grasped from any side) and DESIGN §5 (Goal Set CHOMP's constraint
+Paper §3 (the bottle can be grasped from any side) and docs/design.md §5 (Goal Set CHOMP's constraint
 h(ξ[n]) = 0). The grasp frame sits on the bottle axis at the grasp height, its approach axis
 (grasp-frame z) horizontal and pointing at the axis, its fingers closing horizontally; the yaw
 ψ of the approach about the vertical bottle axis is free. For sample k of K, ψ_k = 2πk/K, and

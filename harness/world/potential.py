@@ -1,4 +1,4 @@
-"""CHOMP's obstacle potential c(d) of a body sphere (Zucker et al., IJRR 2013, eq. 21; DESIGN §5).
+"""CHOMP's obstacle potential c(d) of a body sphere (Zucker et al., IJRR 2013, eq. 21; docs/design.md §5).
 
 ``d = sdf(centre) - radius`` is the sphere's signed clearance and ``eps`` the distance from which
 obstacles start to cost::

@@ -1,11 +1,11 @@
 """Robot model: a pinocchio kinematic model plus a collision-sphere body model, described by data.
 
-A robot is an entry of a registry of YAML files in ``harness/world/robots/`` (DESIGN §2-3); adding
+A robot is an entry of a registry of YAML files in ``harness/world/robots/`` (docs/design.md §2-3); adding
 an arm is adding a file. Each file names a URDF shipped with ``pybullet_data``, the joints to lock
 (the Panda's fingers, held open), the grasp frame, a nominal start configuration, the collision
 spheres per link (fitted by ``tools/fit_spheres.py``) and the link pairs self-collision ignores.
 
-The sphere model is what CHOMP's obstacle term sums over (Zucker et al. 2013, §III; DESIGN §5):
+The sphere model is what CHOMP's obstacle term sums over (Zucker et al. 2013, §III; docs/design.md §5):
 the optimizer needs each sphere's centre and its Jacobian at every waypoint, so the kinematics are
 also exported as plain arrays (:class:`KinematicChain`) for compiled kernels.
 """

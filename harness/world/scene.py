@@ -1,7 +1,7 @@
 """Table-top scenes: a table (box), the target bottle (cylinder) and clutter, with an exact SDF.
 
 CHOMP's obstacle term needs the signed distance and its gradient at every body sphere of every
-waypoint (Zucker et al. 2013, §III-B; DESIGN §5). Each primitive's SDF is the exact analytic one
+waypoint (Zucker et al. 2013, §III-B; docs/design.md §5). Each primitive's SDF is the exact analytic one
 (Quilez's box and capped-cylinder distances); the scene's SDF is the minimum over primitives, which
 is the exact distance to the union everywhere outside it (inside overlapping primitives it is the
 depth in the deepest single primitive). Everything is vectorised over points and primitives.

@@ -1,4 +1,4 @@
-"""Situations: a start configuration, the bottle on the table, and clutter (paper §3, DESIGN §2).
+"""Situations: a start configuration, the bottle on the table, and clutter (paper §3, docs/design.md §2).
 
 A split of a suite (:class:`harness.suite.SplitSpec`) defines a distribution of situations;
 :func:`sample_situations` draws them deterministically: situation ``i`` of a split uses its own

@@ -1,4 +1,4 @@
-"""`harness run scenarios/smoke.yaml` end to end: every output of DESIGN §6, every method, compare."""
+"""`harness run scenarios/smoke.yaml` end to end: every output of docs/design.md §6, every method, compare."""
 
 import json
 

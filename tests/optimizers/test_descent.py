@@ -1,5 +1,5 @@
 """The covariant descent loop, the Goal Set CHOMP projected step, and the compiled loop against
-the Python one (paper eq. 2; DESIGN §5)."""
+the Python one (paper eq. 2; docs/design.md §5)."""
 
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
 """The arc-length weighted obstacle term: the reference against finite differences, the numba
-kernel against the reference (DESIGN §5, §8: fast paths match the reference to 1e-8 relative)."""
+kernel against the reference (docs/design.md §5, §8: fast paths match the reference to 1e-8 relative)."""
 
 import numpy as np
 import pytest
@@ -74,7 +74,7 @@ def test_far_from_everything_costs_nothing(panda, random_trajectories):
 
 def test_discrete_gradient_approaches_the_functional_gradient():
     """As the waypoints get denser, the exact gradient of the discrete functional divided by dt
-    tends to CHOMP's ‖ẋ‖[(I - x̂'x̂'ᵀ)∇c - cκ] (Zucker et al. 2013, eq. 15; DESIGN §5)."""
+    tends to CHOMP's ‖ẋ‖[(I - x̂'x̂'ᵀ)∇c - cκ] (Zucker et al. 2013, eq. 15; docs/design.md §5)."""
     field = PointRobotField(center=(0.0, 0.0), radius=0.2, collision_clearance=0.5)
     errors = []
     for T in (41, 81, 161):

@@ -1,4 +1,4 @@
-"""Trajectory utilities and the smoothness prior f_prior = ½‖Kξ + e‖², A = KᵀK (DESIGN §5)."""
+"""Trajectory utilities and the smoothness prior f_prior = ½‖Kξ + e‖², A = KᵀK (docs/design.md §5)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The run directory of DESIGN §6: leaderboard.json against its JSON Schema, tables, figures only
+"""The run directory of docs/design.md §6: leaderboard.json against its JSON Schema, tables, figures only
 when their data exists, a self-contained report.html (issue 8 items 1-2)."""
 
 from __future__ import annotations
