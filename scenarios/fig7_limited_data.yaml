@@ -17,14 +17,14 @@ splits:
     count: 2
     seed: 7001
     start: {perturbation: 0.0}
-    target: {x: [0.45, 0.5], y: [-0.2, -0.1]}
-    clutter: {count: [1, 1], types: [box], size: [0.08, 0.12], height: [0.2, 0.3], distance: [0.16, 0.2]}
+    target: {x: [0.4, 0.44], y: [-0.2, -0.1]}
+    clutter: {count: [1, 1], types: [box], size: [0.08, 0.12], height: [0.2, 0.3], distance: [0.12, 0.16]}
   test:
     count: 1
     seed: 7002
     start: {perturbation: 0.0}
-    target: {x: [0.6, 0.65], y: [0.15, 0.22]}
-    clutter: {count: [1, 1], types: [box], size: [0.08, 0.12], height: [0.2, 0.3], distance: [0.16, 0.2]}
+    target: {x: [0.48, 0.52], y: [0.15, 0.22]}
+    clutter: {count: [1, 1], types: [box], size: [0.08, 0.12], height: [0.2, 0.3], distance: [0.12, 0.16]}
 experiments:
   - {name: limited-data, train: train, test: test}
 methods:

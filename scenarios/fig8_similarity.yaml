@@ -15,18 +15,18 @@ splits:
     count: 15
     seed: 8000
     start: {perturbation: 0.0}
-    target: {x: [0.52, 0.52], y: [0.0, 0.0]}
-    clutter: {count: [2, 3], distance: [0.2, 0.4]}
+    target: {x: [0.46, 0.46], y: [0.0, 0.0]}
+    clutter: {count: [2, 3], distance: [0.1, 0.28]}
   same:                      # the test family itself (train = test, as in the paper's first bar)
     derive_from: family
   clutter_changed:
     derive_from: family
     seed: 8001
-    clutter: {count: [1, 3], size: [0.05, 0.12], distance: [0.22, 0.45]}
+    clutter: {count: [1, 3], size: [0.05, 0.12], distance: [0.12, 0.3]}
   target_moved:
     derive_from: clutter_changed
     seed: 8002
-    target: {x: [0.6, 0.6], y: [0.18, 0.18]}
+    target: {x: [0.5, 0.5], y: [0.18, 0.18]}
   start_changed:
     derive_from: target_moved
     seed: 8003
@@ -36,14 +36,14 @@ splits:
     seed: 8004
     count: 15
     start: {nominal: [-0.4, -0.6, 0.2, -2.3, 0.0, 1.9, 0.785], perturbation: 0.15}
-    target: {x: [0.62, 0.66], y: [-0.25, -0.2]}
-    clutter: {count: [1, 2], types: [cylinder], distance: [0.25, 0.45]}
+    target: {x: [0.5, 0.52], y: [-0.25, -0.2]}
+    clutter: {count: [1, 2], types: [cylinder], distance: [0.2, 0.3]}
   wide_variety:
     count: 60
     seed: 8005
     start: {perturbation: 0.4}
-    target: {x: [0.45, 0.68], y: [-0.28, 0.28]}
-    clutter: {count: [1, 3], distance: [0.2, 0.45]}
+    target: {x: [0.4, 0.52], y: [-0.25, 0.25]}
+    clutter: {count: [1, 3], distance: [0.1, 0.3]}
 experiments:
   - {name: same, train: same, test: family, similarity: 0}
   - {name: clutter_changed, train: clutter_changed, test: family, similarity: 1}

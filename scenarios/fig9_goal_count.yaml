@@ -15,7 +15,7 @@ splits:
     count: 40
     seed: 9103
     start: {perturbation: 0.3}
-    target: {x: [0.48, 0.62], y: [-0.05, 0.25]}
+    target: {x: [0.44, 0.52], y: [-0.05, 0.25]}
 experiments:
   - name: goal-count
     train: train

@@ -3,8 +3,10 @@ description: >
   The paper's main experiment (Fig. 9 left, §4.3): 90 training situations, a validation split for
   the data-efficient variants' hyper-parameters, and 108 test situations that differ from training
   in all three components (start configuration, target pose, clutter). Every learner in both
-  variants and every baseline. Draft: ranges chosen so a situation keeps about 10-16 of its 16
-  goals, like the paper's ~13 (1154 goals over 90 training situations).
+  variants and every baseline. Ranges from geometry (docs/design.md, "Scenes from geometry"): the
+  targets stand where the Panda reaches at least 75 % of the ring of grasps on an empty table
+  (tools/reachability_map.py), the clutter beside the bottle blocks some grasp directions and
+  leaves others free. Validation is as large as training, as the paper's protocol needs.
 robot: panda
 task:
   goal_set: {yaw_samples: 16, grasp_height: 0.0, ik_restarts: 6}
@@ -15,20 +17,20 @@ splits:
     count: 90
     seed: 9001
     start: {perturbation: 0.25}
-    target: {x: [0.45, 0.6], y: [-0.2, 0.1]}
-    clutter: {count: [1, 3], types: [box, cylinder], size: [0.04, 0.1], height: [0.08, 0.3],
-              distance: [0.25, 0.45], min_clearance: 0.04}
+    target: {x: [0.40, 0.48], y: [-0.2, 0.1]}
+    clutter: {count: [1, 3], types: [box, cylinder], size: [0.04, 0.1], height: [0.1, 0.3],
+              distance: [0.1, 0.3], min_clearance: 0.02}
   validation:
     derive_from: train
-    count: 30
+    count: 90
     seed: 9002
   test:
     count: 108
     seed: 9003
     start: {nominal: [0.3, -0.4, 0.0, -2.1, 0.0, 1.8, 0.785], perturbation: 0.3}
-    target: {x: [0.48, 0.62], y: [-0.05, 0.25]}
-    clutter: {count: [1, 4], types: [box, cylinder], size: [0.04, 0.12], height: [0.05, 0.35],
-              distance: [0.22, 0.45], min_clearance: 0.03}
+    target: {x: [0.44, 0.52], y: [-0.05, 0.25]}
+    clutter: {count: [1, 4], types: [box, cylinder], size: [0.04, 0.12], height: [0.1, 0.35],
+              distance: [0.1, 0.32], min_clearance: 0.02}
 experiments:
   - {name: main, train: train, validation: validation, test: test}
 methods:

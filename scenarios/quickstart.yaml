@@ -15,8 +15,8 @@ splits:
     count: 16
     seed: 1003
     start: {perturbation: 0.3}
-    target: {x: [0.5, 0.7], y: [-0.25, 0.25]}
-    clutter: {count: [2, 4], size: [0.04, 0.12], distance: [0.18, 0.4]}
+    target: {x: [0.42, 0.52], y: [-0.25, 0.25]}
+    clutter: {count: [2, 4], size: [0.04, 0.12], distance: [0.1, 0.3]}
 experiments:
   - {name: main, train: train, validation: validation, test: test}
 methods:

@@ -12,7 +12,7 @@ splits:
   test:
     count: 4
     seed: 303
-    target: {x: [0.5, 0.7], y: [-0.25, 0.25]}
+    target: {x: [0.42, 0.52], y: [-0.25, 0.25]}
 experiments:
   - {name: main, train: train, validation: validation, test: test}
 methods:

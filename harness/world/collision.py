@@ -92,6 +92,27 @@ class RobotGeometry:
         frames = [robot.model.frames[robot.model.getFrameId(l)] for l in self.links]
         self._link_joint = np.array([f.parentJoint - 1 for f in frames])   # -1: fixed to the base
         self._link_place = np.stack([f.placement.homogeneous for f in frames])
+        self.motion_bound = self._motion_bound()
+
+    def _motion_bound(self) -> np.ndarray:
+        """(n, S) ρ[k, s], an upper bound on the distance of broad-phase sphere s's centre from
+        joint k's origin in any configuration (0 where joint k does not move it).
+
+        Along a straight joint-space segment Δq the centre's path is at most Σ_k |Δq_k| ρ[k, s]
+        long (ẋ = Σ_k q̇_k ω_k × (x - o_k)); the bound is the triangle inequality over the chain's
+        fixed offsets from joint k down to the sphere's link."""
+        ch = self.robot.chain
+        place = self._link_place[self.sphere_link]
+        in_joint = np.einsum("sij,sj->si", place[:, :3, :3], self.sphere_local) + place[:, :3, 3]
+        rho = np.zeros((len(ch.parent), len(self.sphere_link)))
+        for s, j in enumerate(self._link_joint[self.sphere_link]):
+            reach = float(np.linalg.norm(in_joint[s]))
+            k = int(j)
+            while k >= 0:
+                rho[k, s] = reach
+                reach += float(np.linalg.norm(ch.placement[k][:3, 3]))
+                k = int(ch.parent[k])
+        return rho
 
     def poses(self, Q) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (T,L,3,3) and positions (T,L,3) of the collision links for every row of
@@ -163,6 +184,22 @@ class CollisionChecker:
         self._si, self._sj, self._owner = cat(si), cat(sj), cat(owner)
         self._pair_start = np.searchsorted(self._owner, np.arange(len(self._pairs)))
         self._bound_ij = g.sphere_bound[self._si] + g.sphere_bound[self._sj]
+        # joints that move one link of a pair relative to the other: the joints above their common
+        # ancestor move both rigidly and leave their distance alone
+        ch = robot.chain
+
+        def ancestors(joint: int) -> set[int]:
+            out = set()
+            while joint >= 0:
+                out.add(joint)
+                joint = int(ch.parent[joint])
+            return out
+
+        anc = [ancestors(int(j)) for j in g._link_joint]
+        self._pair_joints = np.array([[k in (anc[a] ^ anc[b]) for k in range(len(ch.parent))]
+                                      for a, b in self._pairs], dtype=float).reshape(len(self._pairs), -1)
+        rho = g.motion_bound
+        self._sphere_pair_reach = self._pair_joints[self._owner] * (rho[:, self._si] + rho[:, self._sj]).T
 
     # --------------------------------------------------------------------- broad phase
     def _prim_distances(self, points: np.ndarray) -> np.ndarray:
@@ -299,7 +336,9 @@ class CollisionChecker:
         """The first forbidden contact along ``trajectory`` (see :meth:`trajectory_collision_free`):
         its normalised time τ and what it touches (scene primitive names, ``self:a/b`` for link
         pairs), or ``(None, [])`` if the path is collision free."""
-        dense, tau = densify(trajectory, max_step, return_times=True)
+        dense, tau = self._uncleared_rows(trajectory, max_step, include_target, self_collision, approach_fraction)
+        if not len(dense):
+            return None, []
         allow = False if approach_fraction is None else in_approach(tau, approach_fraction)
         row = self.first_collision(dense, include_target, self_collision, allow)
         if row < 0:
@@ -309,6 +348,91 @@ class CollisionChecker:
         if self_collision:
             what += [f"self:{a}/{b}" for a, b in self.self_collisions(dense[row])]
         return float(tau[row]), what
+
+    def _uncleared_rows(self, trajectory, max_step: float, include_target: bool, self_collision: bool,
+                        approach_fraction: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of ``densify(trajectory, max_step)`` (and their τ) that lie on segments the
+        sphere model cannot clear; the other segments provably touch nothing.
+
+        A segment [ξ_t, ξ_t+1] is cleared when, for every broad-phase sphere (grown to contain its
+        link's hull) and every primitive it may not touch, the clearances c_t, c_t+1 at both ends
+        are positive and c_t + c_t+1 exceeds the bound D on how far the sphere's centre travels
+        along the segment (:meth:`RobotGeometry._motion_bound`): the SDF is 1-Lipschitz, so the
+        clearance anywhere on the segment is at least (c_t + c_t+1 - D) / 2 > 0. The same holds for
+        self-collision pairs, with the motion of one link relative to the other
+        (:meth:`_self_pairs_cleared`). Every densified row of a cleared segment would
+        pass the check, so the verdict and the first contact are those of the full dense check."""
+        g = self.geometry
+        traj = np.atleast_2d(np.asarray(trajectory, dtype=float))
+        if max_step <= 0:
+            raise ValueError("max_step must be positive")
+        n_seg = len(traj) - 1
+        if n_seg < 1:
+            return traj.copy(), np.ones(len(traj))
+        R, P = g.poses(traj)
+        centers = g.sphere_centers(R, P)                                            # (T,S,3)
+        T, S = centers.shape[:2]
+        clear = self._prim_distances(centers.reshape(-1, 3)).reshape(-1, T, S) - g.sphere_bound  # (P,T,S)
+        travel = np.abs(np.diff(traj, axis=0)) @ g.motion_bound                     # (T-1,S)
+        ok = ((clear[:, :-1] > 0) & (clear[:, 1:] > 0) & (clear[:, :-1] + clear[:, 1:] > travel[None]))
+        if not include_target:
+            ok[self._target] = True
+        if approach_fraction is not None:
+            tau_w = np.arange(T) / n_seg
+            both = in_approach(tau_w[:-1], approach_fraction) & in_approach(tau_w[1:], approach_fraction)
+            allowed_spheres = g.allowed_links[g.sphere_link]
+            ok[self._target][np.ix_(both, allowed_spheres)] = True
+        cleared = ok.all(axis=(0, 2))                                               # (T-1,)
+        if self_collision and len(self._si):
+            cleared &= self._self_pairs_cleared(traj, R, P, centers)
+        rows, times = [], []
+        last = -1
+        for k in np.nonzero(~cleared)[0]:
+            a, b = traj[k], traj[k + 1]
+            m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+            if last != k:                      # the segment's first row, unless just added
+                rows.append(a[None])
+                times.append([k / n_seg])
+            t = np.arange(1, m)[:, None] / m
+            rows.append(a + t * (b - a))       # the same rows densify() makes
+            rows.append(b[None])
+            times.append((k + np.arange(1, m + 1) / m) / n_seg)
+            last = k + 1
+        if not rows:
+            return np.zeros((0, traj.shape[1])), np.zeros(0)
+        return np.vstack(rows), np.concatenate(times)
+
+    def _self_pairs_cleared(self, traj, R, P, centers) -> np.ndarray:
+        """(T-1,) whether no self-collision pair can touch anywhere on each segment.
+
+        First by the grown spheres as for the scene; a link pair whose grown spheres overlap
+        (links next to each other at the wrist do in every configuration) is then cleared by the
+        exact distance of its two hulls at the segment's ends (python-fcl), against how far any
+        point of either hull can travel (a hull point lies in one of its link's grown spheres, so
+        it is at most ρ + bound from each joint's origin)."""
+        g = self.geometry
+        diff = centers[:, self._si] - centers[:, self._sj]
+        gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij             # (T, sphere pairs)
+        dq = np.abs(np.diff(traj, axis=0))                                                  # (T-1, n)
+        pair_travel = dq @ self._sphere_pair_reach.T                                        # relative motion only
+        ok = (gap[:-1] > 0) & (gap[1:] > 0) & (gap[:-1] + gap[1:] > pair_travel)
+        ok_pairs = np.logical_and.reduceat(ok, self._pair_start, axis=1)                # (T-1, link pairs)
+        doubtful = np.nonzero(~ok_pairs.all(axis=0))[0]
+        if len(doubtful):
+            hull_reach = g.motion_bound + g.sphere_bound[None, :]                          # (n, S)
+            req = fcl.DistanceRequest()
+            for n in doubtful:
+                i, j = self._pairs[n]
+                rel = dq * self._pair_joints[n]
+                reach_i = rel @ hull_reach[:, g.sphere_link == i]                         # (T-1, S_i)
+                reach_j = rel @ hull_reach[:, g.sphere_link == j]
+                moves = reach_i.max(axis=1) + reach_j.max(axis=1)
+                dist = np.empty(len(traj))
+                for t in range(len(traj)):
+                    g.place(R[t], P[t], (i, j))
+                    dist[t] = fcl.distance(g.objects[i], g.objects[j], req, fcl.DistanceResult())
+                ok_pairs[:, n] |= (dist[:-1] > 0) & (dist[1:] > 0) & (dist[:-1] + dist[1:] > moves)
+        return ok_pairs.all(axis=1)
 
     def min_distance(self, q, include_target: bool = True) -> float:
         """Smallest signed distance between any link hull and any scene primitive, m
