@@ -21,6 +21,8 @@ LAZY_COMMANDS = {
     "inspect": ("harness.inspect", "inspect_command"),
     "compare": ("harness.report.compare", "compare_command"),
     "render": ("harness.report.render", "render_command"),
+    "export": ("harness.interop.cli", "export_group"),
+    "import": ("harness.interop.cli", "import_group"),
 }
 
 

@@ -29,10 +29,12 @@ DIGITS = 4  # joint values in the page, radians: 1e-4 rad is far below anything 
 
 @dataclass
 class ReportData:
-    """``cost_histories``: run key -> cost per iteration; ``explore``: the page's scene data."""
+    """``cost_histories``: run key -> cost per iteration; ``explore``: the page's scene data;
+    ``situations``: every used split's situations with their goal sets (``situations.json``)."""
 
     cost_histories: dict[str, list[float]] = field(default_factory=dict)
     explore: dict[str, Any] | None = None
+    situations: dict[str, Any] | None = None  # situations.json (harness.interop.situations_file)
 
 
 def _prim(p) -> dict:
@@ -89,7 +91,11 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
     """
     from harness.report.pictures import best_method, representative_choice
 
-    data = ReportData()
+    from harness.interop.situations_file import situations_payload
+
+    goal_spec = suite.task.goal_set
+    data = ReportData(situations=situations_payload(worlds_by_split, robot.name, goal_spec.yaw_samples,
+                                                    goal_spec.grasp_height))
     keys: list[str] = []
     for exp in experiments:
         for m in exp.methods:

@@ -68,7 +68,7 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     ``ompl/<experiment>.log`` for a multi-experiment suite). ``figures=False`` or the suite's
     ``report.figures: false`` skips the paper's figures (extra images are still written).
     ``report_data`` (:class:`harness.report.explore.ReportData`) adds the report's situation
-    browser and 3-D view and the OMPL log's progress data.
+    browser and 3-D view, the OMPL log's progress data and ``situations.json``.
     """
     from harness.report.html import render_html
     from harness.report.ompl import ompl_logs
@@ -103,6 +103,9 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         suite_yaml = f"# could not read {suite_path}: {exc}"
     _atomic_write(out / "report.html", render_html(board, experiments, suite_yaml, suite.description, images,
                                                    explore=report_data.explore if report_data else None))
+
+    if report_data is not None and report_data.situations is not None:  # for harness export robometrics
+        _atomic_write(out / "situations.json", json.dumps(report_data.situations) + "\n")
 
     logs = ompl_logs(experiments, suite_name=suite.name, setup=_setup_lines(suite), seed=report.seed,
                      time_limit_s=suite.execution.timeout_s, created=board["created"],
