@@ -17,6 +17,19 @@ collision_free_rate  higher    −0.05 (absolute)
 ==================== ========= ====================================
 
 Exit codes: 0 nothing regressed, 1 a regression, 2 unreadable or non-leaderboard input.
+
+``--paired`` (issue 15 item 5) compares the loss metrics per situation where both leaderboards
+carry ``per_situation`` losses: "the same situations" are those whose content key (the first 16 hex
+digits of ``Situation.key()``: geometry, robot and start — not the split, index or replication)
+appears in both rows, so two runs with different replication counts, or different split seeds
+that happen to share situations, pair exactly on what they share. For such a row ``loss_mean``'s
+change is the mean paired difference (new − base) and ``loss_median``'s the difference of the
+medians over the shared situations; either is a regression only when it is beyond tolerance **and**
+the two-sided Wilcoxon signed-rank test of the paired differences is significant (p < ``--alpha``,
+default 0.05). The rates cannot be paired from losses: they are compared as without ``--paired``
+when both rows cover the same situations, and left out (with a note) when they do not. A row
+without per-situation data on either side, or without a shared situation, is compared as without
+``--paired`` (noted). Without ``--paired`` nothing changes.
 """
 
 from __future__ import annotations
@@ -114,6 +127,8 @@ class MetricChange:
     delta: float | None
     tolerance: str
     verdict: str  # "worse" (beyond tolerance), "better" (beyond tolerance), "within", "vanished", "appeared"
+    p: float | None = None  # --paired: Wilcoxon p of the per-situation differences
+    n_paired: int | None = None  # --paired: situations both rows scored
 
     @property
     def row(self) -> str:
@@ -159,7 +174,8 @@ class CompareReport:
             return "–" if v is None else f"{v:.4g}"
 
         def change(c: MetricChange) -> str:
-            delta = "" if c.delta is None else f" ({c.delta:+.4g}, tolerance {c.tolerance})"
+            paired = "" if c.p is None else f", paired over {c.n_paired} situations, Wilcoxon p {c.p:.3g}"
+            delta = "" if c.delta is None else f" ({c.delta:+.4g}, tolerance {c.tolerance}{paired})"
             return f"{bullet}{code}{c.row}{code} {METRICS[c.metric].label}: {fmt(c.base)} -> {fmt(c.new)}{delta}"
 
         out = []
@@ -205,9 +221,50 @@ def _value(row: Mapping[str, Any], metric: Metric) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
+def _verdict(worse_by: float, allowed: float, significant: bool = True) -> str:
+    if worse_by > allowed and significant:
+        return "worse"
+    if -worse_by > allowed and significant:
+        return "better"
+    return "within"
+
+
+def _paired_changes(key: RowKey, b: Mapping[str, Any], n: Mapping[str, Any], tol: Mapping[str, Tolerance],
+                    alpha: float, report: CompareReport) -> list[MetricChange] | None:
+    """The loss metrics of a matched row compared per situation; None when it cannot be paired."""
+    import numpy as np
+
+    from harness.stats import shared, wilcoxon_p
+
+    bs, ns = b.get("per_situation"), n.get("per_situation")
+    if not isinstance(bs, Mapping) or not isinstance(ns, Mapping):
+        report.notes.append(f"{_label(key)}: no per-situation losses on both sides; compared unpaired")
+        return None
+    keys = shared(ns, bs)
+    if not keys:
+        report.notes.append(f"{_label(key)}: no shared situation; compared unpaired")
+        return None
+    new_l = np.array([float(ns[k]) for k in keys])
+    base_l = np.array([float(bs[k]) for k in keys])
+    p = wilcoxon_p(new_l - base_l)
+    significant = p is not None and p < alpha
+    out = []
+    for name, delta, bv in (("loss_mean", float(np.mean(new_l - base_l)), float(np.mean(base_l))),
+                            ("loss_median", float(np.median(new_l) - np.median(base_l)), float(np.median(base_l)))):
+        t = tol[name]
+        verdict = _verdict(delta, t.allowed(bv) + 1e-12, significant)
+        out.append(MetricChange(key[0], key[1], key[2], name, bv, bv + delta, delta, str(t), verdict, p, len(keys)))
+    if set(bs) != set(ns):
+        report.notes.append(f"{_label(key)}: paired over {len(keys)} shared situations (base {len(bs)}, new "
+                            f"{len(ns)}); rates not compared (different situations)")
+    return out
+
+
 def compare_leaderboards(base: Mapping[str, Any], new: Mapping[str, Any],
-                         tolerances: Mapping[str, Tolerance] | None = None) -> CompareReport:
-    """Compare two schema-1 leaderboards metric by metric (direction- and tolerance-aware)."""
+                         tolerances: Mapping[str, Tolerance] | None = None, paired: bool = False,
+                         alpha: float = 0.05) -> CompareReport:
+    """Compare two schema-1 leaderboards metric by metric (direction- and tolerance-aware);
+    ``paired``: the loss metrics per shared situation, significance required (module docstring)."""
     tol = {**DEFAULT_TOLERANCES, **dict(tolerances or {})}
     report = CompareReport()
     if base.get("suite") != new.get("suite"):
@@ -222,7 +279,17 @@ def compare_leaderboards(base: Mapping[str, Any], new: Mapping[str, Any],
         if b.get("n_test_situations") != n.get("n_test_situations"):
             report.notes.append(f"{_label(key)}: scored on {b.get('n_test_situations')} test situations, "
                                 f"now {n.get('n_test_situations')}")
+        done: set[str] = set()
+        if paired:
+            changes = _paired_changes(key, b, n, tol, alpha, report)
+            if changes is not None:
+                report.changes += changes
+                done = {"loss_mean", "loss_median"}
+                if set(b["per_situation"]) != set(n["per_situation"]):
+                    done |= {"best_goal_rate", "collision_free_rate"}
         for metric in METRICS.values():
+            if metric.name in done:
+                continue
             bv, nv = _value(b, metric), _value(n, metric)
             t = tol[metric.name]
             if bv is None and nv is None:
@@ -235,7 +302,7 @@ def compare_leaderboards(base: Mapping[str, Any], new: Mapping[str, Any],
                 delta = nv - bv
                 worse_by = delta if metric.lower_is_better else -delta
                 allowed = t.allowed(bv) + 1e-12  # leaderboards are rounded to 1e-6
-                verdict = "worse" if worse_by > allowed else "better" if -worse_by > allowed else "within"
+                verdict = _verdict(worse_by, allowed)
             report.changes.append(MetricChange(key[0], key[1], key[2], metric.name, bv, nv, delta, str(t), verdict))
     return report
 
@@ -291,16 +358,23 @@ class _ToleranceType(click.ParamType):
                    "loss_mean, loss_median (default 2 percentage points), best_goal_rate, "
                    "collision_free_rate (default 0.05).")
 @click.option("--format", "fmt", type=click.Choice(["text", "md", "json"]), default="text", show_default=True)
+@click.option("--paired", is_flag=True,
+              help="Compare the loss metrics per shared situation (rows' per_situation, matched by situation "
+                   "content key): a regression must be beyond tolerance and significant (Wilcoxon).")
+@click.option("--alpha", type=click.FloatRange(0.0, 1.0, min_open=True), default=0.05, show_default=True,
+              help="Significance level of --paired.")
 @click.pass_context
-def compare_command(ctx, base, new, tolerances, fmt):
+def compare_command(ctx, base, new, tolerances, fmt, paired, alpha):
     """Compare leaderboard NEW.json against BASE.json; exit 1 if anything regressed.
 
     Lower loss over min is better; higher best-goal and collision-free rates are better. A row
-    that vanished is a regression; one that appeared is not. Exit 2 on unreadable input.
+    that vanished is a regression; one that appeared is not. With --paired the loss metrics are
+    compared on the situations both leaderboards scored and must also be significantly worse.
+    Exit 2 on unreadable input.
     """
     try:
         base_board, new_board = load_leaderboard(base), load_leaderboard(new)
-        report = compare_leaderboards(base_board, new_board, dict(tolerances))
+        report = compare_leaderboards(base_board, new_board, dict(tolerances), paired=paired, alpha=alpha)
     except (InputError, ValueError) as exc:
         click.echo(f"error: {exc}", err=True)
         ctx.exit(EXIT_BAD_INPUT)

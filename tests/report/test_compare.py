@@ -178,3 +178,66 @@ def test_the_harness_cli_exposes_compare_with_the_same_exit_codes(tmp_path, base
     assert harness(tmp_path / "base.json", tmp_path / "base.json") == 0
     assert harness(tmp_path / "base.json", tmp_path / "worse.json") == 1
     assert harness(tmp_path / "base.json", tmp_path / "garbage.json") == 2
+
+
+# ------------------------------------------------------------------------------------------------
+# --paired (issue 15 item 5)
+def _replicated_board(n_replications, shift_b=0.0, n=30):
+    """A suite's leaderboard from ``n_replications`` replications; replication r's situations have
+    their own keys and losses (replication 1 is much harder), so pooled means move with the count."""
+    import numpy as np
+
+    from harness.report.leaderboard import build_leaderboard
+    from tests.stats.synthetic import replicated
+
+    noise = np.random.default_rng(1).normal(0.0, 1.0, n)
+    reps = []
+    for r in range(n_replications):
+        level = 5.0 + 20.0 * r  # different situations, different difficulty: nothing about the methods
+        reps.append({("a", None): level + np.linspace(0, 10, n), ("b", None): level + np.linspace(0, 10, n)
+                     + 4.0 + noise + (shift_b if r == 0 else 0.0)})
+    return build_leaderboard("suite", [replicated(reps, n)], {"situations": {"test": n}, "replications": n_replications},
+                             n_boot=200, seed=0, created="2026-01-01T00:00:00Z", git="test")
+
+
+def test_paired_compare_exits_0_across_replication_seeds_when_nothing_changed(tmp_path):
+    base, new = _replicated_board(1), _replicated_board(2)
+    unpaired = run(tmp_path, base, new)
+    assert unpaired.exit_code == 1  # the pooled means moved by 10 pp: the unpaired check cannot tell why
+    result = run(tmp_path, base, new, "--paired", "--format", "json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    assert not report["worse"]
+    loss = [c for c in report["within_tolerance"] if c["metric"] == "loss_mean"]
+    assert loss and all(c["n_paired"] == 30 and c["delta"] == 0.0 and c["p"] == 1.0 for c in loss)
+    assert any("rates not compared" in note for note in report["notes"])
+
+
+def test_paired_compare_exits_1_on_a_planted_regression(tmp_path):
+    base, new = _replicated_board(1), _replicated_board(2, shift_b=3.0)
+    result = run(tmp_path, base, new, "--paired", "--format", "json")
+    assert result.exit_code == 1, result.output
+    worse = json.loads(result.output)["worse"]
+    assert [(c["method"], c["metric"]) for c in worse] == [("b", "loss_mean"), ("b", "loss_median")]
+    assert worse[0]["delta"] == pytest.approx(3.0) and worse[0]["p"] < 0.05
+
+
+def test_paired_compare_needs_significance_as_well_as_tolerance(tmp_path):
+    import numpy as np
+
+    from harness.report.leaderboard import build_leaderboard
+    from tests.stats.synthetic import experiment, keys
+
+    k = keys(6)
+    a = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    make = lambda losses: build_leaderboard("s", [experiment({("m", None): losses}, k)],  # noqa: E731
+                                            {"situations": {"test": 6}}, 0, 0, "2026-01-01T00:00:00Z", "t")
+    # one situation 30 pp worse: the mean moves 5 pp (beyond tolerance) but 1 of 6 is not significant
+    spike = make(a + np.array([30.0, 0, 0, 0, 0, 0]))
+    assert run(tmp_path, make(a), spike).exit_code == 1
+    assert run(tmp_path, make(a), spike, "--paired").exit_code == 0
+    # a leaderboard without per-situation losses (the old format) is compared unpaired, noted
+    old = copy.deepcopy(make(a))
+    del old["experiments"][0]["rows"][0]["per_situation"]
+    result = run(tmp_path, old, spike, "--paired")
+    assert result.exit_code == 1 and "compared unpaired" in result.output
