@@ -50,7 +50,8 @@ class HarnessGroup(click.Group):
 def _plugins(strict: bool):
     from harness.plugins import get_plugin_manager
 
-    return get_plugin_manager(strict=strict or None)
+    # lazy: a plugin module is imported when a suite names what it provides (`list` imports all)
+    return get_plugin_manager(strict=strict or None, lazy=True)
 
 
 def strict_option(f):

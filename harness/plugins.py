@@ -23,6 +23,8 @@ from harness.errors import DuplicatePluginError, PluginLoadError, UnknownPluginE
 ENTRY_POINT_GROUP = "harness"
 KINDS = ("optimizers", "features", "learners")
 _HOOKS = {kind: f"harness_register_{kind}" for kind in KINDS}
+#: Optional declarations of the names each plugin module registers (see :class:`_EntryPointIndex`).
+NAME_GROUPS = {kind: f"{ENTRY_POINT_GROUP}.{kind}" for kind in KINDS}
 
 
 @dataclass(frozen=True)
@@ -54,29 +56,64 @@ class PluginManager:
     disabled: frozenset[str] = frozenset()
     modules: list[PluginModule] = field(default_factory=list)
     registry: dict[str, dict[str, Entry]] = field(default_factory=lambda: {k: {} for k in KINDS})
+    #: Import a plugin module only when a name it provides is looked up (:meth:`get`).
+    lazy: bool = False
+    #: Every entry point was imported (or found broken or disabled).
+    complete: bool = False
 
     def __post_init__(self) -> None:
         self.pm = pluggy.PluginManager("harness")
         self.pm.add_hookspecs(hookspecs)
+        self._seen: set[tuple[str, str]] = set()  # (distribution, entry-point name) already handled
+        self._index: _EntryPointIndex | None = None
 
     # -- discovery -------------------------------------------------------------------------
+    def _entry_points(self) -> _EntryPointIndex:
+        if self._index is None:
+            self._index = _EntryPointIndex.scan()
+        return self._index
+
     def load_entry_points(self) -> None:
-        for ep in sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-            dist = getattr(ep.dist, "name", None) or "?"
-            origin = f"{dist}:{ep.value}"
-            if ep.name in self.disabled:
-                self.modules.append(PluginModule(ep.name, origin, "disabled"))
-                continue
-            try:
-                module = ep.load()
-            except Exception as exc:  # a broken third-party plugin must not take the others down
-                message = f"plugin {ep.name!r} ({origin}) failed to import: {type(exc).__name__}: {exc}"
-                if self.strict:
-                    raise PluginLoadError(message) from exc
-                warnings.warn(message, RuntimeWarning, stacklevel=2)
-                self.modules.append(PluginModule(ep.name, origin, "broken", traceback.format_exc(limit=3)))
-                continue
-            self.register_module(module, name=ep.name, origin=origin)
+        """Import every plugin module (``harness list``; the fallback of a lazy lookup)."""
+        for ep in self._entry_points().modules:
+            self._load_entry_point(ep)
+        self.complete = True
+
+    def _load_entry_point(self, ep: importlib.metadata.EntryPoint) -> None:
+        ident = (_dist_name(ep), ep.name)
+        if ident in self._seen:
+            return
+        self._seen.add(ident)
+        origin = f"{ident[0]}:{ep.value}"
+        if ep.name in self.disabled:
+            self.modules.append(PluginModule(ep.name, origin, "disabled"))
+            return
+        try:
+            module = ep.load()
+        except Exception as exc:  # a broken third-party plugin must not take the others down
+            message = f"plugin {ep.name!r} ({origin}) failed to import: {type(exc).__name__}: {exc}"
+            if self.strict:
+                raise PluginLoadError(message) from exc
+            warnings.warn(message, RuntimeWarning, stacklevel=2)
+            self.modules.append(PluginModule(ep.name, origin, "broken", traceback.format_exc(limit=3)))
+            return
+        self.register_module(module, name=ep.name, origin=origin)
+
+    def _resolve(self, kind: str, name: str) -> None:
+        """Lazy managers: import what may register ``kind``/``name``, least first.
+
+        Modules that declare nothing may register anything, so they are always imported, and so
+        are all the modules that declare the name: a name registered twice is refused as by a full
+        scan. If it is still missing (a declaration out of date, a typo), everything is imported,
+        so the answer and the "did you mean" hint are those of a full scan.
+        """
+        if not self.lazy or self.complete:
+            return
+        index = self._entry_points()
+        for ep in index.undeclared + index.providers.get((kind, name), ()):
+            self._load_entry_point(ep)
+        if name not in self.registry[kind]:
+            self.load_entry_points()
 
     def register_module(self, module: ModuleType | object, name: str, origin: str | None = None) -> None:
         """Register a plugin module (or object with hookimpls) and collect its registrations."""
@@ -115,9 +152,12 @@ class PluginManager:
 
     # -- lookup ----------------------------------------------------------------------------
     def names(self, kind: str) -> list[str]:
+        if self.lazy and not self.complete:
+            self.load_entry_points()
         return sorted(self.registry[kind])
 
     def get(self, kind: str, name: str) -> Entry:
+        self._resolve(kind, name)
         try:
             return self.registry[kind][name]
         except KeyError:
@@ -127,7 +167,9 @@ class PluginManager:
         return self.get(kind, name).factory(**params)
 
     def describe(self) -> dict[str, list[dict[str, str]]]:
-        """What ``harness list --json`` prints."""
+        """What ``harness list --json`` prints (every plugin module imported, broken ones listed)."""
+        if self.lazy and not self.complete:
+            self.load_entry_points()
         out: dict[str, list[dict[str, str]]] = {
             kind: [{"name": e.name, "origin": e.origin, "status": e.status} for _, e in sorted(entries.items())]
             for kind, entries in self.registry.items()
@@ -137,6 +179,48 @@ class PluginManager:
             for m in self.modules
         ]
         return out
+
+
+def _dist_name(ep: importlib.metadata.EntryPoint) -> str:
+    return getattr(ep.dist, "name", None) or "?"
+
+
+@dataclass(frozen=True)
+class _EntryPointIndex:
+    """The ``harness`` entry points, and which of them declare the names they register.
+
+    A distribution may declare, beside each module in its ``harness`` group, the names that module
+    registers, in the groups ``harness.optimizers``, ``harness.features`` and ``harness.learners``
+    (entry-point name = plugin name, value = the module, as in the ``harness`` group)::
+
+        [project.entry-points."harness.learners"]
+        closest = "my_plugin"
+
+    Reading the declarations costs one scan of the installed distributions' metadata and imports
+    nothing, so a lazy manager imports only the modules a suite names. The declaration is optional:
+    a module that declares nothing is imported whenever a lazy manager looks anything up.
+    """
+
+    modules: tuple[importlib.metadata.EntryPoint, ...]      # the ``harness`` group, by name
+    providers: dict[tuple[str, str], tuple[importlib.metadata.EntryPoint, ...]]  # (kind, name) ->
+    undeclared: tuple[importlib.metadata.EntryPoint, ...]   # modules whose distribution declares nothing
+
+    @classmethod
+    def scan(cls) -> _EntryPointIndex:
+        every = importlib.metadata.entry_points()
+        modules = tuple(sorted(every.select(group=ENTRY_POINT_GROUP), key=lambda e: e.name))
+        by_module: dict[tuple[str, str], list] = {}
+        for ep in modules:
+            by_module.setdefault((_dist_name(ep), ep.value), []).append(ep)
+        providers: dict[tuple[str, str], list] = {}
+        declared: set[tuple[str, str]] = set()
+        for kind, group in NAME_GROUPS.items():
+            for decl in every.select(group=group):
+                targets = by_module.get((_dist_name(decl), decl.value), [])
+                providers.setdefault((kind, decl.name), []).extend(targets)
+                declared.update((_dist_name(ep), ep.name) for ep in targets)
+        return cls(modules, {k: tuple(v) for k, v in providers.items()},
+                   tuple(ep for ep in modules if (_dist_name(ep), ep.name) not in declared))
 
 
 def unknown_name_message(kind: str, name: str, known: list[str]) -> str:
@@ -153,11 +237,14 @@ def _env_flag(name: str) -> bool:
 _MANAGER: PluginManager | None = None
 
 
-def get_plugin_manager(strict: bool | None = None, refresh: bool = False) -> PluginManager:
+def get_plugin_manager(strict: bool | None = None, refresh: bool = False,
+                       lazy: bool | None = None) -> PluginManager:
     """The process-wide plugin manager, built on first use from the installed entry points.
 
     ``HARNESS_STRICT_PLUGINS=1`` makes import failures fatal; ``HARNESS_DISABLE_PLUGINS=a,b`` skips
-    the named plugin modules (entry-point names).
+    the named plugin modules (entry-point names). ``lazy=True`` (``harness run`` and ``validate``)
+    imports a plugin module only when a name it provides is looked up; ``lazy=False`` imports every
+    module now (also into an existing lazy manager); ``None`` keeps the existing manager as it is.
     """
     global _MANAGER
     strict = _env_flag("HARNESS_STRICT_PLUGINS") if strict is None else strict
@@ -165,7 +252,10 @@ def get_plugin_manager(strict: bool | None = None, refresh: bool = False) -> Plu
         disabled = frozenset(
             s.strip() for s in os.environ.get("HARNESS_DISABLE_PLUGINS", "").split(",") if s.strip()
         )
-        manager = PluginManager(strict=strict, disabled=disabled)
-        manager.load_entry_points()
+        manager = PluginManager(strict=strict, disabled=disabled, lazy=bool(lazy))
+        if not lazy:
+            manager.load_entry_points()
         _MANAGER = manager
+    elif lazy is False and not _MANAGER.complete:
+        _MANAGER.load_entry_points()
     return _MANAGER

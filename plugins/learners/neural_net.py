@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 from harness_plugins.learners._common import CostRegressor, fit_scaler
 
 from harness import hookimpl
@@ -81,6 +80,8 @@ class NeuralNet(CostRegressor):
         self.scaler_ = fit_scaler(X)
         self.y_mean_ = float(y.mean())
         self.y_scale_ = float(y.std()) or 1.0
+        import torch  # here, not at the top: a suite without the neural net never loads torch
+
         Xt = torch.from_numpy(self.scaler_.transform(X).astype(np.float64))
         yt = torch.from_numpy((y - self.y_mean_) / self.y_scale_)
 
