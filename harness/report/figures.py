@@ -9,8 +9,13 @@ produce its data — a figure is left out rather than drawn empty.
 * Fig. 8       — loss over min against how different training is from test, learners vs random;
 * Fig. 4       — polar plot of final cost against the goal's yaw for one situation, best goal a
   green star, worst red, with the best/worst bar graph;
-* Fig. 6       — actual vs predicted cost without and with truncation, validation loss against
-  the truncation threshold.
+* Fig. 6       — actual vs predicted cost without and with truncation, the validation criterion
+  (the low/medium-cost fit error for the regressors) against the truncation threshold;
+* ``paired_<experiment>.png`` — method × method paired win rates (share of the shared test
+  situations where the row's method loses less than the column's), ``*`` where the paired Wilcoxon
+  test is significant after Holm over all pairs (issue 15 item 1);
+* ``validation_<experiment>.png`` — every method's validation search: its criterion against the
+  grid combination, the chosen one marked (issue 15 item 3).
 """
 
 from __future__ import annotations
@@ -219,15 +224,29 @@ def fig4_polar(runs: pd.DataFrame | None, situation_id: str) -> Figure | None:
 # --------------------------------------------------------------------------------------------
 # Fig. 6
 # --------------------------------------------------------------------------------------------
+def _criterion_value(entry: Mapping[str, Any]) -> Any:
+    """What the search ranked a combination by (older curves: the validation loss)."""
+    return entry.get("criterion_value", entry.get("loss_over_min_pct"))
+
+
+CRITERION_LABELS = {"loss_over_min": "validation loss over min (%)",
+                    "low_cost_fit_error": "fit error, low/medium-cost validation rows (RMSE)"}
+
+
+def _criterion_label(result: MethodResult) -> str:
+    names = {e.get("criterion", "loss_over_min") for e in result.validation_curve}
+    return CRITERION_LABELS.get(names.pop(), "validation criterion") if len(names) == 1 else "validation criterion"
+
+
 def _threshold_curve(result: MethodResult) -> tuple[str, np.ndarray, np.ndarray] | None:
-    """(param, thresholds, best validation loss at each) from a validation curve, else None."""
+    """(param, thresholds, best validation criterion at each) from a validation curve, else None."""
     names = {k for e in result.validation_curve for k in e["params"] if THRESHOLD_PARAM.search(k)}
     if not names:
         return None
     name = sorted(names)[0]
     best: dict[float, float] = {}
     for e in result.validation_curve:
-        t, loss = e["params"].get(name), e["loss_over_min_pct"]
+        t, loss = e["params"].get(name), _criterion_value(e)
         if isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) and loss is not None \
                 and math.isfinite(loss):
             best[float(t)] = min(best.get(float(t), math.inf), float(loss))  # min over the other params
@@ -260,7 +279,7 @@ def fig6_truncation(result: ExperimentResult) -> Figure | None:
     de = by_variant.get("data_efficient")
     curve = _threshold_curve(de) if de is not None else None
     if curve is not None:
-        panels.append(("curve", (f"{method}: validation loss vs {curve[0]}", curve)))
+        panels.append(("curve", (f"{method}: validation criterion vs {curve[0]}", curve)))
     if not panels:
         return None
     fig = Figure(figsize=(4.2 * len(panels), 4.0))
@@ -283,10 +302,75 @@ def fig6_truncation(result: ExperimentResult) -> Figure | None:
             ax.plot(ts, losses, marker="o")
             ax.axvline(ts[int(np.argmin(losses))], color="green", linestyle=":", label="chosen")
             ax.set_xlabel(f"truncation threshold: {name}")
-            ax.set_ylabel("validation loss over min (%)")
+            ax.set_ylabel(_criterion_label(de))
             ax.set_title(title, fontsize="medium")
             ax.legend(fontsize="small")
         ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Paired win rates and validation searches (issue 15)
+# --------------------------------------------------------------------------------------------
+def paired_win_rates(name: str, rows: Sequence[Mapping[str, Any]]) -> Figure | None:
+    """Method × method share of shared test situations the row's method wins; ``*``: Holm-significant."""
+    from harness.stats import win_rates
+
+    losses = {_label(r["method"], r["variant"]): r.get("per_situation") or {} for r in rows}
+    labels, W, S = win_rates(losses)
+    if len(labels) < 2:
+        return None
+    size = max(4.0, 0.45 * len(labels) + 2.0)
+    fig = Figure(figsize=(size + 1.0, size))
+    ax = fig.add_subplot(1, 1, 1)
+    image = ax.imshow(np.ma.masked_invalid(W), vmin=0.0, vmax=1.0, cmap="RdYlGn")
+    for i in range(len(labels)):
+        for j in range(len(labels)):
+            if i != j and np.isfinite(W[i, j]):
+                ax.text(j, i, f"{W[i, j]:.2f}" + ("*" if S[i, j] else ""), ha="center", va="center",
+                        fontsize="x-small")
+    ax.set_xticks(range(len(labels)), labels, rotation=90, fontsize="small")
+    ax.set_yticks(range(len(labels)), labels, fontsize="small")
+    ax.set_xlabel("against (column)")
+    ax.set_title(f"{name}: paired win rate of the row's method (* Holm-significant, Wilcoxon)", fontsize="medium")
+    fig.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="share of shared situations won")
+    fig.tight_layout()
+    return fig
+
+
+def validation_searches(result: ExperimentResult) -> Figure | None:
+    """One panel per method with a searched grid: criterion per combination, the chosen one marked."""
+    searched = [m for m in result.methods if len(m.validation_curve) >= 2]
+    if not searched:
+        return None
+    cols = min(3, len(searched))
+    rows = math.ceil(len(searched) / cols)
+    fig = Figure(figsize=(4.6 * cols, 3.6 * rows))
+    for k, m in enumerate(searched):
+        ax = fig.add_subplot(rows, cols, k + 1)
+        values = np.array([np.nan if v is None else float(v) for v in map(_criterion_value, m.validation_curve)])
+        names = list(m.validation_curve[0]["params"])
+        numeric = len(names) == 1 and all(isinstance(e["params"][names[0]], (int, float)) for e in m.validation_curve)
+        x = np.array([float(e["params"][names[0]]) for e in m.validation_curve]) if numeric \
+            else np.arange(len(values), dtype=float)
+        ax.plot(x, values, marker="o", markersize=3)
+        chosen = [i for i, e in enumerate(m.validation_curve)
+                  if all(m.hyperparameters.get(n) == e["params"][n] for n in names)]
+        if chosen:
+            ax.plot(x[chosen[0]], values[chosen[0]], marker="*", markersize=14, color="green", linestyle="none",
+                    label="chosen")
+            ax.legend(fontsize="x-small")
+        if numeric:
+            ax.set_xlabel(names[0])
+            if x.min() > 0 and x.max() / x.min() > 50:
+                ax.set_xscale("log")
+        else:
+            ax.set_xlabel("combination of " + " × ".join(names) + " (grid order)", fontsize="small")
+        ax.set_ylabel(_criterion_label(m), fontsize="small")
+        ax.set_title(_label(m.method, m.variant), fontsize="medium")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{result.name}: validation search per method", fontsize="medium")
     fig.tight_layout()
     return fig
 
@@ -309,5 +393,8 @@ def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, 
         "fig4_polar.png": fig4_polar(runs, polar_situation) if polar_situation else None,
         "fig6_truncation.png": next((f for f in (fig6_truncation(e) for e in experiments) if f is not None), None),
     }
+    for e in experiments:
+        figures[f"paired_{e.name}.png"] = paired_win_rates(e.name, rows[e.name])
+        figures[f"validation_{e.name}.png"] = validation_searches(e)
     return {name: png_bytes(fig) for name, fig in figures.items() if fig is not None}
 

@@ -38,6 +38,12 @@ def caption(name: str) -> str:
     if name.startswith("fig7_"):
         return (f"Fig. 7 ({name[5:-4]}): a test situation with the median loss of the best method, its chosen "
                 "goal beside the best goal and the chosen run's trajectory.")
+    if name.startswith("paired_"):
+        return (f"Paired win rates ({name[7:-4]}): share of the shared test situations where the row's method "
+                "loses less than the column's; * marks a Holm-significant paired Wilcoxon test.")
+    if name.startswith("validation_"):
+        return (f"Validation search ({name[11:-4]}): each method's criterion per grid combination, the chosen "
+                "one starred.")
     return name
 
 STYLE = """

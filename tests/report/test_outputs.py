@@ -92,9 +92,29 @@ def test_figures_exist_when_their_data_exists(written):
     out, _, _ = written
     made = {p.name for p in (out / "figures").iterdir()}
     # main suite: no experiment sets `similarity`, so Fig. 8 has no data and is left out
-    assert made == ALL_FIGURES - {"fig8_similarity.png"}
+    # issue 15: the paired win-rate matrix and the validation searches, one of each per experiment
+    assert made == ALL_FIGURES - {"fig8_similarity.png"} | {"paired_main.png", "validation_main.png"}
     for p in (out / "figures").iterdir():
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    html = (out / "report.html").read_text()
+    assert "figures/paired_main.png" in html and "Paired win rates (main)" in html
+    assert "figures/validation_main.png" in html and "Validation search (main)" in html
+
+
+def test_leaderboard_carries_the_issue_15_fields(written):
+    out, board, result = written
+    exp = board["experiments"][0]
+    assert exp["excluded_no_collision_free"] == 1  # the synthetic test split has one situation whose runs all fail
+    scored = [r for r in exp["rows"] if r.get("error") is None]
+    assert all(isinstance(r["rank_group"], int) and r["rank_group"] >= 1 for r in scored)
+    assert exp["rows"][0]["rank_group"] == 1 and "paired_vs_best" not in exp["rows"][0]
+    assert all(r["paired_vs_best"]["reference"] for r in scored[1:])
+    assert all(len(r["per_situation"]) == r["n_test_situations"] for r in scored)
+    assert {c["method"] for c in exp["variant_comparisons"]} >= {"linear_regression"}
+    csv = pd.read_csv(out / "leaderboard.csv")
+    assert list(csv["rank_group"]) == [r.get("rank_group") for r in exp["rows"]]
+    md = (out / "leaderboard.md").read_text()
+    assert "Data-efficient vs vanilla" in md and "linear_regression: data-efficient − vanilla" in md
 
 
 def test_figures_are_left_out_without_their_data(tmp_path, tables, similarity_experiments, dataset):
