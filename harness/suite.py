@@ -9,17 +9,31 @@ Every problem is reported as ``FILE:LINE:COL: message``; nothing runs while any 
 from __future__ import annotations
 
 import copy
+import difflib
+import inspect
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from harness.errors import SuiteError
+from harness.errors import HarnessError, SuiteError
 
 MAX_EXPANDED_NODES = 200_000  # an alias-expansion bomb is refused before anything walks it
 MAX_FILE_BYTES = 5_000_000
+
+
+def robot_names() -> tuple[str, ...]:
+    """The robots a suite may name: one data file each in ``harness/world/robots/`` (read without
+    importing the robot model, so validation stays fast)."""
+    folder = resources.files("harness.world") / "robots"
+    return tuple(sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml")))
+
+
+ROBOTS = robot_names()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -179,7 +193,7 @@ class ReportSpec(Strict):
 class Suite(Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
-    robot: str = "panda"
+    robot: Literal[ROBOTS] = Field("panda", description="a robot data file in harness/world/robots/")  # type: ignore[valid-type]
     task: TaskSpec = TaskSpec()
     optimizer: PluginRef = PluginRef(plugin="goalset_chomp")
     features: FeaturesSpec = FeaturesSpec()
@@ -288,7 +302,7 @@ def load_yaml(path: str | Path) -> LoadedYaml:
     try:
         raw = Path(path).read_bytes()
     except OSError as exc:
-        raise SuiteError([f"{path}:0:0: cannot read suite: {exc.strerror or exc}"]) from None
+        raise SuiteError([f"{path}: cannot read suite: {exc.strerror or exc}"]) from None
     if len(raw) > MAX_FILE_BYTES:
         raise SuiteError([f"{path}:1:1: suite file is larger than {MAX_FILE_BYTES} bytes"])
     text = raw.decode("utf-8", errors="replace")
@@ -376,7 +390,13 @@ def _format_loc(loc: tuple) -> str:
 
 
 def parse_suite(doc: LoadedYaml, plugins=None) -> Suite:
-    """Validate a loaded document; collect every problem, then raise them together."""
+    """Validate a loaded document; collect every problem, then raise them together.
+
+    Schema problems and cross-references (splits, experiment names; with ``plugins``, every plugin
+    name, every parameter against its plugin's signature, learner variants and feature columns) are
+    checked in the same pass, on the document as written, so one run of ``harness validate`` lists
+    them all.
+    """
     problems: list[str] = []
     if not isinstance(doc.data, dict):
         raise SuiteError([f"{doc.path}:1:1: a suite is a mapping (name:, splits:, experiments:, ...)"])
@@ -396,8 +416,11 @@ def parse_suite(doc: LoadedYaml, plugins=None) -> Suite:
             if err["type"] == "extra_forbidden":
                 msg = f"unknown key {loc[-1]!r}"
             problems.append(f"{doc.where(loc)}: {_format_loc(loc)}: {msg}")
+    problems.extend(_cross_check(data, doc))
+    if plugins is not None:
+        problems.extend(_plugin_check(data, doc, plugins))
     if suite is not None:
-        problems.extend(_cross_check(suite, doc, plugins))
+        problems.extend(_split_check(suite, doc))
     if problems:
         raise SuiteError(sorted(set(problems), key=_sort_key))
     assert suite is not None
@@ -412,35 +435,186 @@ def _sort_key(problem: str) -> tuple:
         return (0, 0, problem)
 
 
-def _cross_check(suite: Suite, doc: LoadedYaml, plugins) -> list[str]:
+# The raw document may be malformed anywhere (its schema problems are reported separately), so the
+# cross-checks below read it defensively and check only what has the right shape.
+def _mapping(x: Any) -> dict:
+    return x if isinstance(x, dict) else {}
+
+
+def _listed(x: Any) -> list[tuple[int, Any]]:
+    return list(enumerate(x)) if isinstance(x, list) else []
+
+
+def _experiments(data: dict) -> list[tuple[int, dict]]:
+    return [(j, e) for j, e in _listed(data.get("experiments")) if isinstance(e, dict)]
+
+
+def _cross_check(data: dict, doc: LoadedYaml) -> list[str]:
     problems: list[str] = []
-    for i, exp in enumerate(suite.experiments):
+    splits = _mapping(data.get("splits"))
+    names: list[Any] = []
+    for i, exp in _experiments(data):
         for role in ("train", "validation", "test"):
-            name = getattr(exp, role)
-            if name is not None and name not in suite.splits:
+            name = exp.get(role)
+            if isinstance(name, str) and splits and name not in splits:
                 problems.append(
-                    f"{doc.where(('experiments', i, role))}: experiment {exp.name!r} uses split {name!r} "
-                    f"as {role}, but the suite has no such split (splits: {', '.join(suite.splits)})"
+                    f"{doc.where(('experiments', i, role))}: experiment {exp.get('name')!r} uses split {name!r} "
+                    f"as {role}, but the suite has no such split (splits: {', '.join(map(str, splits))})"
                 )
-    names = [e.name for e in suite.experiments]
-    for i, name in enumerate(names):
-        if names.index(name) != i:
+        name = exp.get("name")
+        if isinstance(name, str) and name in names:
             problems.append(f"{doc.where(('experiments', i, 'name'))}: experiment name {name!r} is used twice")
-    if plugins is not None:
-        from harness.plugins import unknown_name_message
+        names.append(name)
+    return problems
 
-        def check(kind: str, name: str, loc: tuple) -> None:
-            if name not in plugins.registry[kind]:
-                problems.append(f"{doc.where(loc)}: {unknown_name_message(kind, name, plugins.names(kind))}")
 
-        check("optimizers", suite.optimizer.plugin, ("optimizer", "plugin"))
-        for i, ref in enumerate(suite.features.plugins):
-            check("features", ref.plugin, ("features", "plugins", i, "plugin"))
-        for i, m in enumerate(suite.methods):
-            check("learners", m.learner, ("methods", i, "learner"))
-        for j, exp in enumerate(suite.experiments):
-            for i, m in enumerate(exp.methods or []):
-                check("learners", m.learner, ("experiments", j, "methods", i, "learner"))
+def _split_check(suite: Suite, doc: LoadedYaml) -> list[str]:
+    """What the situation sampler would refuse (a bottle off the table, a start of the wrong length),
+    for every split an experiment uses."""
+    from harness.errors import SceneError
+    from harness.world.situations import check_split
+
+    spec = yaml.safe_load((resources.files("harness.world") / "robots" / f"{suite.robot}.yaml").read_text())
+    robot = SimpleNamespace(name=suite.robot, n_dof=len(spec["nominal"]))  # the robot's length, unloaded
+    problems = []
+    for name in suite.used_splits():
+        if name not in suite.splits:
+            continue  # reported by _cross_check
+        try:
+            check_split(name, suite.splits[name], robot)
+        except SceneError as exc:
+            problems.append(f"{doc.where(('splits', name))}: {exc}")
+    return problems
+
+
+def _accepted_parameters(factory: Any) -> tuple[list[str], list[str]] | None:
+    """(keyword parameters, those without a default) of a plugin factory; ``None`` when it takes
+    ``**kwargs`` or has no signature to read (then anything goes until it runs)."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return None
+    names, required = [], []
+    for p in sig.parameters.values():
+        if p.kind is inspect.Parameter.VAR_KEYWORD:
+            return None
+        if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY):
+            names.append(p.name)
+            if p.default is inspect.Parameter.empty:
+                required.append(p.name)
+    return names, required
+
+
+def _parameter_problems(doc: LoadedYaml, loc: tuple, what: str, factory: Any, params: Any,
+                        supplied_by_core: tuple[str, ...] = ()) -> list[str]:
+    """Every parameter the suite gives ``factory`` must be one it accepts (with "did you mean")."""
+    if not isinstance(params, dict):
+        params = {}
+    accepted = _accepted_parameters(factory)
+    if accepted is None:
+        return []
+    names, required = accepted
+    valid = [n for n in names if n not in supplied_by_core]
+    problems = []
+    for key in params:
+        where = doc.where(loc + ("params", key))
+        if key in supplied_by_core:
+            problems.append(f"{where}: {what}: parameter {key!r} is set by the harness, not in params "
+                            "(name the variants under `variants:`)")
+        elif key not in names:
+            close = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.5)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            problems.append(f"{where}: {what} has no parameter {key!r}.{hint} "
+                            f"Its parameters: {', '.join(valid) or '(none)'}")
+    missing = [n for n in required if n not in params and n not in supplied_by_core]
+    if missing:
+        problems.append(f"{doc.where(loc)}: {what} needs the parameter(s) {', '.join(missing)} in params")
+    return problems
+
+
+def _plugin_check(data: dict, doc: LoadedYaml, plugins) -> list[str]:
+    """Plugin names, parameters, learner variants and feature columns against the installed plugins."""
+    from harness.api import learner_variants, reserved_column
+    from harness.features import plugin_columns
+
+    problems: list[str] = []
+
+    def entry(kind: str, name: Any, loc: tuple):
+        if not isinstance(name, str):
+            return None  # a schema problem
+        try:
+            return plugins.get(kind, name)
+        except HarnessError as exc:
+            problems.append(f"{doc.where(loc)}: {exc}")
+            return None
+
+    # optimizer
+    opt = data.get("optimizer", {"plugin": Suite.model_fields["optimizer"].default.plugin})
+    if isinstance(opt, dict):
+        e = entry("optimizers", opt.get("plugin"), ("optimizer", "plugin"))
+        if e is not None:
+            problems += _parameter_problems(doc, ("optimizer",), f"optimizer {e.name!r}", e.factory,
+                                            opt.get("params"))
+
+    # features and their columns
+    feats = data.get("features", {})
+    feats = feats if isinstance(feats, dict) else {}
+    refs = feats.get("plugins", [{"plugin": "minimal"}])
+    instances: list[tuple[str, Any]] = []
+    complete = isinstance(refs, list)
+    for i, ref in _listed(refs):
+        loc = ("features", "plugins", i)
+        e = entry("features", ref.get("plugin") if isinstance(ref, dict) else None, loc + ("plugin",))
+        if e is None:
+            complete = False
+            continue
+        found = _parameter_problems(doc, loc, f"feature plugin {e.name!r}", e.factory, ref.get("params"))
+        problems += found
+        if found:
+            complete = False
+            continue
+        try:
+            instances.append((e.name, e.factory(**_mapping(ref.get("params")))))
+            plugin_columns(instances)
+        except Exception as exc:  # noqa: BLE001 - a third-party constructor may raise anything
+            problems.append(f"{doc.where(loc + ('plugin',))}: feature plugin {e.name!r}: {exc}")
+            instances.pop()
+            complete = False
+    declared = [c for _, f in instances for c in f.columns]
+    column_lists = [(("features", "columns"), feats.get("columns"))]
+    column_lists += [(("experiments", j, "columns"), exp.get("columns")) for j, exp in _experiments(data)]
+    for loc, columns in column_lists:
+        for k, col in _listed(columns):
+            if not isinstance(col, str):
+                continue
+            where = doc.where(loc + (k,))
+            if reserved_column(col):
+                problems.append(f"{where}: column {col!r} is not a feature column: outcomes and identity "
+                                "columns can never be learner inputs")
+            elif complete and col not in declared:
+                close = difflib.get_close_matches(col, declared, n=1, cutoff=0.5)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                problems.append(f"{where}: no feature plugin of this suite declares the column {col!r}.{hint} "
+                                f"Feature columns: {', '.join(declared) or '(none)'}")
+
+    # learners: names, variants, parameters
+    methods = [(("methods", i), m) for i, m in _listed(data.get("methods"))]
+    methods += [(("experiments", j, "methods", i), m) for j, exp in _experiments(data)
+                for i, m in _listed(exp.get("methods"))]
+    for loc, m in methods:
+        if not isinstance(m, dict):
+            continue
+        e = entry("learners", m.get("learner"), loc + ("learner",))
+        if e is None:
+            continue
+        what = f"learner {e.name!r}"
+        declared_variants = learner_variants(e.factory)
+        for k, v in _listed(m.get("variants")):
+            if v not in declared_variants:
+                has = ("none: it is a baseline; remove `variants`" if declared_variants == (None,)
+                       else ", ".join(map(str, declared_variants)))
+                problems.append(f"{doc.where(loc + ('variants', k))}: {what} has no variant {v!r}; its variants: {has}")
+        problems += _parameter_problems(doc, loc, what, e.factory, m.get("params"), supplied_by_core=("variant",))
     return problems
 
 

@@ -24,7 +24,11 @@ d_b(q) = sdf(x_b(q)) − r_b:
 ======================================  =========================================================
 
 The scene SDF covers the table, the clutter and the target (for the two costs the target only
-with ``include_target``; the elbow room always sees it). ``target_collision`` uses the exact
+with ``include_target``; the elbow room always sees it). The two costs follow the optimizer's
+allowed-contact rule (:mod:`harness.world.contact`): the target is a field of its own, c(d_b) =
+c(d_scene) + w c(d_target), with w the fading weight on the hand and finger spheres over the final
+``approach_fraction`` of the straight line (so ``goal_obstacle_cost`` has no target term for them at
+all) and 1 on every other sphere. ``target_collision`` uses the exact
 analytic SDF of the target cylinder alone (:func:`harness.world.scene.cylinder_sdf`), not fcl:
 it is the sphere body model the optimizer's obstacle term sees, and it vectorises over all
 (goal, waypoint, sphere) triples at once.
@@ -97,6 +101,9 @@ class MinimalFeatures(Feature):
         Whether the target is an obstacle in the two cost features (``goal_obstacle_cost``,
         ``straight_line_obstacle_cost``); match the optimizer's ``include_target``. ``elbow_room``
         always sees the whole scene, ``target_collision`` only the target.
+    approach_fraction : float
+        a of the allowed-contact rule for the two cost features; match the optimizer's
+        ``target_approach_fraction`` (default 0.2 for both).
     """
 
     columns = (
@@ -109,11 +116,12 @@ class MinimalFeatures(Feature):
     )
 
     def __init__(self, clearance: float = 0.1, target_collision_window: int = 8,
-                 target_tolerance: float = 0.0, include_target: bool = True):
+                 target_tolerance: float = 0.0, include_target: bool = True, approach_fraction: float = 0.2):
         self.clearance = clearance
         self.target_collision_window = target_collision_window
         self.target_tolerance = target_tolerance
         self.include_target = include_target
+        self.approach_fraction = approach_fraction
 
     def _check_params(self) -> None:
         if not self.clearance > 0:
@@ -127,9 +135,14 @@ class MinimalFeatures(Feature):
             raise BadInputError(
                 f"minimal features: target_tolerance must be >= 0, got {self.target_tolerance}"
             )
+        if not 0.0 < self.approach_fraction <= 1.0:
+            raise BadInputError(
+                f"minimal features: approach_fraction must be in (0, 1], got {self.approach_fraction}"
+            )
 
     def compute(self, context: FeatureContext) -> dict[str, np.ndarray]:
         # numba and the world model load only when features are computed, not at plugin discovery
+        from harness.world.contact import sphere_target_weights
         from harness.world.potential import obstacle_potential
         from harness_plugins.features.sphere_distances import sphere_distances
 
@@ -138,16 +151,18 @@ class MinimalFeatures(Feature):
         G, T, n = lines.shape
         robot, scene = context.robot, context.scene
         radius = np.asarray(robot.chain.sphere_radius, dtype=float)
-        centres, sdf = sphere_distances(robot.chain, scene.arrays(bool(self.include_target)),
-                                        lines.reshape(G * T, n))
+        centres, sdf = sphere_distances(robot.chain, scene.arrays(include_target=False), lines.reshape(G * T, n))
         centres = centres.reshape(G, T, -1, 3)
         cost = obstacle_potential(sdf.reshape(G, T, -1) - radius, self.clearance)  # (G, T, S)
+        target_clearance_all = target_signed_distance(scene, centres) - radius     # (G, T, S)
+        if self.include_target:
+            weight = sphere_target_weights(robot, T, self.approach_fraction)         # (T, S)
+            cost = cost + weight * obstacle_potential(target_clearance_all, self.clearance)
 
         elbow = scene.signed_distance(centres[:, -1, robot.elbow_sphere], include_target=True)
 
         m = min(int(self.target_collision_window), T)
-        target_clearance = target_signed_distance(scene, centres[:, T - m:]) - radius  # (G, m, S)
-        collides = (target_clearance < -self.target_tolerance).any(axis=-1)
+        collides = (target_clearance_all[:, T - m:] < -self.target_tolerance).any(axis=-1)  # (G, m)
 
         yaw_index = np.array([g.yaw_index for g in context.goal_set.goals], dtype=int)
         return {

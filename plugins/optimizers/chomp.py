@@ -168,7 +168,8 @@ class Chomp(Optimizer):
         """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene."""
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
-        return BACKENDS[self.backend](problem.robot, problem.scene, self.collision_clearance, self.include_target)
+        return BACKENDS[self.backend](problem.robot, problem.scene, self.collision_clearance, self.include_target,
+                                      approach_fraction=self.target_approach_fraction)
 
     def _step(self, problem: Problem, metric: SmoothnessMetric) -> tuple[Step, object]:
         return chomp_step, None

@@ -38,6 +38,7 @@ import numpy as np
 from harness_plugins.optimizers.arc_length import TANGENT_EPS
 from numba import njit
 
+from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
 from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, sphere_center
 
 
@@ -51,14 +52,31 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
             np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _potential(d, eps):
+    """CHOMP's potential c(d) and dc/dd (harness.world.potential), (0, 0) beyond ``eps``."""
+    if d < 0.0:
+        return -d + 0.5 * eps, -1.0
+    if d <= eps:
+        return (d - eps) * (d - eps) / (2.0 * eps), (d - eps) / eps
+    return 0.0, 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def obstacle_cost_and_gradient(
     xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius,
     group_center, group_radius, sphere_reach,
-    box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, grad,
+    box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
+    target_cyl, sphere_allowed, approach, grad,
     X, C, G, W, U, Ow, Zw,
 ):
     """f_obs of trajectory ``xi`` (T, n); writes ∇f_obs into ``grad`` (T, n).
+
+    The target is a field of its own (allowed contact, :mod:`harness.world.contact`): cylinder
+    ``target_cyl`` (-1: no target) is left out of the scene's minimum and its potential is added
+    with the weight w = clip((1 - τ) / a, 0, 1), τ = t / (T - 1), a = ``approach``, on the spheres
+    with ``sphere_allowed[s]`` (the hand and fingers), 1 on every other sphere: a sphere's potential
+    is c(d_scene) + w c(d_target).
 
     Chain arrays as in :class:`KinematicChain`, scene arrays as in :class:`SceneArrays`.
     ``group_center`` (n,3) / ``group_radius`` (n,) bound all spheres moving with joint k (centre in
@@ -147,6 +165,8 @@ def obstacle_cost_and_gradient(
             reach = sphere_radius[s] + eps
             best = np.inf
             gb0 = gb1 = gb2 = 0.0
+            dtar = np.inf
+            gt0 = gt1 = gt2 = 0.0
             for b in range(nb):
                 if box_near[j, b] > horizon:
                     continue
@@ -170,22 +190,25 @@ def obstacle_cost_and_gradient(
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
                 d, g0, g1, g2 = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
-                if d < best:
+                if b == target_cyl:
+                    dtar, gt0, gt1, gt2 = d, g0, g1, g2
+                elif d < best:
                     best, gb0, gb1, gb2 = d, g0, g1, g2
-            d = best - sphere_radius[s]
-            if d < 0.0:
-                C[t, s] = -d + 0.5 * eps
-                dc = -1.0
-            elif d <= eps:
-                C[t, s] = (d - eps) * (d - eps) / (2.0 * eps)
-                dc = (d - eps) / eps
-            else:
+            c_scene, dc = _potential(best - sphere_radius[s], eps)
+            c_tar, dct = _potential(dtar - sphere_radius[s], eps)
+            if c_tar > 0.0 and sphere_allowed[s]:
+                tau = t / (T - 1.0) if T > 1 else 1.0
+                wt = min(max((1.0 - tau) / approach, 0.0), 1.0)
+                c_tar *= wt
+                dct *= wt
+            if c_scene == 0.0 and c_tar == 0.0:
                 continue
+            C[t, s] = c_scene + c_tar
             first[s] = min(first[s], t)
             last[s] = t
-            G[t, s, 0] = dc * gb0
-            G[t, s, 1] = dc * gb1
-            G[t, s, 2] = dc * gb2
+            G[t, s, 0] = dc * gb0 + dct * gt0
+            G[t, s, 1] = dc * gb1 + dct * gt1
+            G[t, s, 2] = dc * gb2 + dct * gt2
     # ---- arc-length weights w and unit tangents u where the forces below read them: two waypoints
     # either side of where a sphere costs something
     for s in range(S):
@@ -318,7 +341,8 @@ def sphere_groups(chain) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=32)
-def kernel_arguments(robot, scene, collision_clearance: float, include_target: bool) -> tuple:
+def kernel_arguments(robot, scene, collision_clearance: float, include_target: bool,
+                     approach_fraction: float = DEFAULT_APPROACH_FRACTION) -> tuple:
     """The arguments of :func:`obstacle_cost_and_gradient` after ``xi`` for one robot and scene.
 
     Cached: a situation's goals share them, and building them (sphere groups, bounds) costs more
@@ -326,6 +350,8 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
     """
     chain = robot.chain
     arr = scene.arrays(include_target)
+    # Scene.arrays packs (table, target, *obstacles): the target is the first cylinder
+    target_cyl = 0 if include_target else -1
     return (
         *chain_arguments(robot), _read_only(chain.sphere_joint, np.int64),
         *map(_read_only, (
@@ -335,6 +361,8 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
             np.hypot(arr.cyl_radius, arr.cyl_half_height),
         )),
         float(collision_clearance),
+        int(target_cyl), _read_only(allowed_sphere_mask(robot), np.bool_),
+        float(check_approach_fraction(approach_fraction)),
     )
 
 
@@ -365,11 +393,15 @@ class FastObstacleCost:
         ε of the obstacle potential, metres.
     include_target : bool
         Whether the target bottle is an obstacle.
+    approach_fraction : float
+        a of the allowed-contact rule (:mod:`harness.world.contact`).
     """
 
-    def __init__(self, robot, scene, collision_clearance: float, include_target: bool = True):
+    def __init__(self, robot, scene, collision_clearance: float, include_target: bool = True,
+                 approach_fraction: float = DEFAULT_APPROACH_FRACTION):
         self.collision_clearance = float(collision_clearance)
-        self.args = kernel_arguments(robot, scene, self.collision_clearance, include_target)
+        self.args = kernel_arguments(robot, scene, self.collision_clearance, include_target,
+                                     float(approach_fraction))
         """The kernel's arguments after ``xi`` (chain, sphere groups, scene, eps), for fused callers."""
         self._n_spheres = len(robot.chain.sphere_radius)
         self._work: dict[int, tuple[np.ndarray, ...]] = {}

@@ -211,12 +211,13 @@ def _projected_step(G, a, goal, h, C, rate, lower, upper, delta):
 def _evaluate(xi, kernel, lam, w, g_obs, work):
     """U = λ f_prior + w f_obs of ``xi``, writing ∇f_obs into ``g_obs``; returns (U, f_prior, f_obs)."""
     (parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
-     sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps) = kernel
+     sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
+     target_cyl, sphere_allowed, approach) = kernel
     X, C, G, W, U, Ow, Zw = work
     f_obs = obstacle_cost_and_gradient(
         xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
-        sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps, g_obs,
-        X, C, G, W, U, Ow, Zw)
+        sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
+        target_cyl, sphere_allowed, approach, g_obs, X, C, G, W, U, Ow, Zw)
     T, n = xi.shape
     s = 0.0
     for t in range(T - 1):

@@ -62,13 +62,25 @@ def test_start_goal_distance_is_the_configuration_space_norm(panda, open_scene, 
 
 
 def test_obstacle_costs_match_the_sphere_potential(panda, open_scene, open_goals):
-    """Σ_b c(sdf(x_b) − r_b) at the goal and summed along the line (pinocchio, Scene.signed_distance)."""
-    eps = 0.05
-    context = make_context(panda, open_scene, open_goals, n_waypoints=16)
+    """Σ_b c(sdf(x_b) − r_b) at the goal and summed along the line (pinocchio, Scene.signed_distance),
+    the target a field of its own weighted by the allowed-contact rule (harness/world/contact.py):
+    the hand and fingers pay nothing for it at the goal."""
+    eps = 0.1
+    T = 16
+    context = make_context(panda, open_scene, open_goals, n_waypoints=T)
     out = MinimalFeatures(clearance=eps).compute(context)
+    target_only = Scene(FAR_TABLE, open_scene.target, ())
+    allowed = np.array([link in panda.allowed_target_contact for link in panda.sphere_link])
     for g, line in enumerate(context.straight_lines):
-        clearance = [open_scene.signed_distance(panda.sphere_centers(q)) - panda.sphere_radius for q in line]
-        per_waypoint = [obstacle_potential(d, eps).sum() for d in clearance]
+        per_waypoint = []
+        for t, q in enumerate(line):
+            x, r = panda.sphere_centers(q), panda.sphere_radius
+            weight = np.where(allowed, np.clip((1 - t / (T - 1)) / 0.2, 0, 1), 1.0)
+            c = (obstacle_potential(open_scene.signed_distance(x, include_target=False) - r, eps)
+                 + weight * obstacle_potential(target_only.signed_distance(x, include_target=True) - r, eps))
+            per_waypoint.append(c.sum())
+        hand_at_goal = obstacle_potential(target_only.signed_distance(panda.sphere_centers(line[-1])) - r, eps)
+        assert hand_at_goal[allowed].sum() > 0, "the goal's hand must be near the bottle for this test"
         assert out["goal_obstacle_cost"][g] == pytest.approx(per_waypoint[-1], rel=1e-10, abs=1e-14)
         assert out["straight_line_obstacle_cost"][g] == pytest.approx(sum(per_waypoint), rel=1e-10, abs=1e-14)
 
