@@ -1,5 +1,5 @@
-"""The ``harness`` command line (click). Exit codes follow DESIGN §6:
-0 ok, 1 regression (compare), 2 bad input or usage, 3 some runs failed, 130 interrupted."""
+"""The ``harness`` command line (click). Exit codes (defined in :mod:`harness.errors`):
+0 ok, 1 regression (compare), 2 bad input or usage, 3 some runs or methods failed, 130 interrupted."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from harness import __version__
-from harness.errors import HarnessError
+from harness.errors import EXIT_FAILED, EXIT_INTERRUPTED, HarnessError
 
 # Commands that live beside the code they drive, loaded only when used so that
 # `harness --help` and `harness validate` stay fast.
@@ -40,11 +40,12 @@ class HarnessGroup(click.Group):
         try:
             return super().invoke(ctx)
         except HarnessError as exc:
-            click.echo(f"error: {exc}" if "\n" not in str(exc) else str(exc), err=True)
+            for line in str(exc).splitlines() or [type(exc).__name__]:  # one problem per line
+                click.echo(f"error: {line}", err=True)
             sys.exit(exc.exit_code)
         except KeyboardInterrupt:
             click.echo("interrupted: finished runs are committed to the cache", err=True)
-            sys.exit(130)
+            sys.exit(EXIT_INTERRUPTED)
 
 
 def _plugins(strict: bool):
@@ -76,7 +77,8 @@ def cli():
 @click.argument("suite", type=click.Path(dir_okay=False))
 @strict_option
 def validate_cmd(suite, strict_plugins):
-    """Check SUITE (schema, splits, plugin names) without running anything."""
+    """Check SUITE without running anything: schema, splits, robot, plugin names, their
+    parameters, learner variants and feature columns (everything `run` would refuse)."""
     from harness.suite import load_suite
 
     s = load_suite(suite, plugins=_plugins(strict_plugins))
@@ -97,8 +99,8 @@ def schema_cmd():
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: kind -> [{name, origin, status}].")
 @strict_option
 def list_cmd(as_json, strict_plugins):
-    """List the registered optimizers, features and learners, and every plugin module."""
-    described = _plugins(strict_plugins).describe()
+    """List the robots, the registered optimizers, features and learners, and every plugin module."""
+    described = {"robots": _robots(), **_plugins(strict_plugins).describe()}
     if as_json:
         click.echo(json.dumps(described, indent=2))
         return
@@ -108,10 +110,11 @@ def list_cmd(as_json, strict_plugins):
     console = Console()
     for kind, rows in described.items():
         table = Table(title=kind, show_lines=False)
-        for col in ("name", "origin", "status"):
+        columns = ("name", "origin", "status") + (("dof", "description") if kind == "robots" else ())
+        for col in columns:
             table.add_column(col)
         for row in rows:
-            table.add_row(row["name"], row["origin"], row["status"])
+            table.add_row(*(row.get(col, "") for col in columns))
         console.print(table)
         for row in rows:
             if row.get("error"):
@@ -138,9 +141,46 @@ def run_cmd(suite, out_dir, cache_dir, executor, workers, scheduler, fresh, stri
                        scheduler=scheduler, fresh=fresh, plugins=plugins)
     _print_leaderboard(result.leaderboard)
     click.echo(f"wrote {result.out_dir}/leaderboard.md, leaderboard.json, report.html and figures/", err=True)
-    if result.exit_code == 3:
-        click.echo("some optimizer runs failed (see runs.csv, column status); exit 3", err=True)
+    if result.exit_code == EXIT_FAILED:
+        for line in _failure_lines(result.leaderboard):
+            click.echo(line, err=True)
     sys.exit(result.exit_code)
+
+
+def _robots() -> list[dict[str, str]]:
+    """The robot data files a suite's ``robot:`` may name (read as data; the model is not built)."""
+    from importlib import resources
+
+    import yaml
+
+    from harness.suite import robot_names
+
+    out = []
+    for name in robot_names():
+        path = resources.files("harness.world") / "robots" / f"{name}.yaml"
+        spec = yaml.safe_load(path.read_text())
+        out.append({"name": name, "origin": f"harness/world/robots/{name}.yaml", "status": "ok",
+                    "description": " ".join(str(spec.get("description", "")).split()),
+                    "dof": str(len(spec.get("nominal") or []))})
+    return out
+
+
+def _failure_lines(board: dict) -> list[str]:
+    """What exit 3 means for this run: the methods that failed (by name, with why) and the count of
+    failed optimizer runs; each kind only when it happened."""
+    lines = []
+    for exp in board.get("experiments", []):
+        for row in exp.get("rows", []):
+            if row.get("error"):
+                label = row["method"] + (f" ({row['variant']})" if row.get("variant") else "")
+                why = str(row["error"]).strip().splitlines()[-1] if str(row["error"]).strip() else "failed"
+                lines.append(f"method {label} failed in experiment {exp['name']!r}: {why}; its row has no scores")
+    failures = (board.get("dataset") or {}).get("failures") or {}
+    n_runs = sum(int(v) for v in failures.values())
+    if n_runs:
+        kinds = ", ".join(f"{k} {v}" for k, v in sorted(failures.items()))
+        lines.append(f"{n_runs} optimizer runs failed ({kinds}; see runs.csv, column status)")
+    return [f"exit {EXIT_FAILED}: {ln}" for ln in lines] or [f"exit {EXIT_FAILED}: some runs or methods failed"]
 
 
 def _print_leaderboard(board: dict) -> None:
