@@ -1,7 +1,7 @@
 """Plugin manager: entry-point discovery, per-plugin hook calls, registries with helpful errors.
 
 Built-in plugins live in ``harness_plugins`` and are listed in this project's own ``harness``
-entry-point group, so the core never imports them by name (DESIGN §3, §4).
+entry-point group, so the core never imports them by name (docs/design.md §3, §4).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any, Callable
 import pluggy
 
 from harness import hookspecs
-from harness.errors import DuplicatePluginError, PluginLoadError, UnknownPluginError
+from harness.errors import DuplicatePluginError, PluginContractError, PluginLoadError, UnknownPluginError
 
 ENTRY_POINT_GROUP = "harness"
 KINDS = ("optimizers", "features", "learners")
@@ -141,6 +141,8 @@ class PluginManager:
 
     def _registrar(self, kind: str, origin: str) -> Callable[[str, Callable[..., Any]], None]:
         def register(name: str, factory: Callable[..., Any]) -> None:
+            if kind == "features":
+                _refuse_reserved_columns(name, factory, origin)
             existing = self.registry[kind].get(name)
             if existing is not None:
                 raise DuplicatePluginError(
@@ -161,7 +163,9 @@ class PluginManager:
         try:
             return self.registry[kind][name]
         except KeyError:
-            raise UnknownPluginError(unknown_name_message(kind, name, self.names(kind))) from None
+            known = self.names(kind)  # a lazy manager has imported (or disabled) every module now
+            disabled = [m.name for m in self.modules if m.status == "disabled"]
+            raise UnknownPluginError(unknown_name_message(kind, name, known, disabled)) from None
 
     def create(self, kind: str, name: str, **params: Any) -> Any:
         return self.get(kind, name).factory(**params)
@@ -223,11 +227,34 @@ class _EntryPointIndex:
                    tuple(ep for ep in modules if (_dist_name(ep), ep.name) not in declared))
 
 
-def unknown_name_message(kind: str, name: str, known: list[str]) -> str:
+def unknown_name_message(kind: str, name: str, known: list[str], disabled: list[str] = ()) -> str:
+    """"unknown learner 'x'. Did you mean ...? Known learners: ...", and, when plugin modules are
+    disabled (``HARNESS_DISABLE_PLUGINS``), which: the name may be one of theirs."""
     singular = kind[:-1]
+    if name in disabled:
+        return (f"{singular} {name!r} comes from the plugin module {name!r}, which HARNESS_DISABLE_PLUGINS "
+                "disables; remove it from that variable to use it")
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
     hint = f" Did you mean {close[0]!r}?" if close else ""
-    return f"unknown {singular} {name!r}.{hint} Known {kind}: {', '.join(known) or '(none)'}"
+    off = (f" (plugin module(s) disabled by HARNESS_DISABLE_PLUGINS, which may provide it: "
+           f"{', '.join(disabled)})") if disabled else ""
+    return f"unknown {singular} {name!r}.{hint} Known {kind}: {', '.join(known) or '(none)'}{off}"
+
+
+def _refuse_reserved_columns(name: str, factory: Any, origin: str) -> None:
+    """A feature class whose declared ``columns`` name an outcome (or another reserved column) is
+    refused when it registers: outcomes can never be inputs. Columns that depend on the parameters
+    are checked again when the plugin is built."""
+    from harness.api import reserved_column
+
+    declared = getattr(factory, "columns", ())  # the class attribute, if the factory is a class
+    if isinstance(declared, (tuple, list)):
+        bad = [c for c in declared if isinstance(c, str) and reserved_column(c)]
+        if bad:
+            raise PluginContractError(
+                f"feature {name!r} ({origin}) declares the reserved column(s) {', '.join(map(repr, bad))}: "
+                "outcome and identity columns can never be features; refused"
+            )
 
 
 def _env_flag(name: str) -> bool:

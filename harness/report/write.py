@@ -1,4 +1,4 @@
-"""Write a run directory (DESIGN §6): leaderboards, tables, figures, report, OMPL log."""
+"""Write a run directory (docs/design.md §6): leaderboards, tables, figures, report, OMPL log."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import pandas as pd
 
@@ -14,13 +14,33 @@ from harness.evaluation import ExperimentResult
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
 
+def _umask() -> int:
+    """The process's umask. Linux shows it in /proc; elsewhere it can only be read by setting it,
+    so it is set straight back (a thread creating a file in between would get 0o022)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(path: Path, data: bytes | str) -> None:
-    """Write through a temp file and rename, so a reader never sees a half-written output."""
+    """Write through a temp file and rename, so a reader never sees a half-written output.
+
+    The file gets the mode an ordinary ``open(path, "w")`` would give it (0o666 less the process's
+    umask, typically 0644): ``mkstemp`` creates its file 0600, which would hide a run's outputs from
+    other users and from a web server.
+    """
     raw = data.encode("utf-8") if isinstance(data, str) else data
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(raw)
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -60,7 +80,7 @@ def _setup_lines(suite) -> list[str]:
 def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[ExperimentResult], runs: pd.DataFrame,
                   features: pd.DataFrame | None, dataset: dict, figures: bool = True,
                   extra_images: dict[str, bytes] | None = None, report_data=None) -> dict:
-    """Write every output of DESIGN §6 into ``out_dir`` and return the leaderboard dict.
+    """Write every output of docs/design.md §6 into ``out_dir`` and return the leaderboard dict.
 
     Files: ``leaderboard.json`` (schema 1, validated), ``leaderboard.md``, ``leaderboard.csv``,
     ``choices.csv``, ``runs.csv``, ``features.csv`` (when given), ``report.html`` (self-contained),
@@ -116,10 +136,3 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         for name, text in logs.items():
             _atomic_write(out / "ompl" / f"{name}.log", text)
     return board
-
-
-def read_leaderboard(path: str | Path) -> Mapping[str, Any]:
-    """Load and validate a ``leaderboard.json``."""
-    from harness.report.compare import load_leaderboard
-
-    return load_leaderboard(path)

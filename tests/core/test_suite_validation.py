@@ -131,20 +131,24 @@ def test_alias_bomb_is_refused_quickly(tmp_path):
 
 def test_unknown_plugin_lists_known_and_suggests_closest(tmp_path):
     from harness import hookimpl
+    from harness.api import Feature, Learner, Optimizer
+
+    class AFeature(Feature):
+        columns = ("start_goal_distance",)
 
     class Fake:
         @hookimpl
         def harness_register_learners(self, register):
-            register("svm", object)
-            register("ioc", object)
+            register("svm", Learner)
+            register("ioc", Learner)
 
         @hookimpl
         def harness_register_optimizers(self, register):
-            register("goalset_chomp", object)
+            register("goalset_chomp", Optimizer)
 
         @hookimpl
         def harness_register_features(self, register):
-            register("minimal", object)
+            register("minimal", AFeature)
 
     pm = PluginManager()
     pm.register_module(Fake(), name="fake")
