@@ -12,8 +12,10 @@ effector and the object for the approach, made smooth so CHOMP's gradient exists
 
 * Time along a trajectory is normalised, τ = t / (T - 1) for waypoint t of T.
 * The **approach** is the last ``approach_fraction`` of the trajectory, τ ≥ 1 - a (default a = 0.2:
-  with the straight-line initialisations of the bottle task the grasp frame moves 8-15 cm in that
-  time, the pre-grasp approach distance of a typical pick).
+  along the straight-line initialisations of the bottle task the grasp frame moves a median 11 cm
+  in that time, 4-15 cm from the 10th to the 90th percentile — measured on the 96 straight lines of
+  10 situations of the default split, seed 1001 — about the pre-grasp approach distance of a
+  typical pick).
 * Obstacle cost: the target's potential on an allowed link's sphere is weighted by
   w(τ) = clip((1 - τ) / a, 0, 1) — full weight before the approach, fading linearly to zero at the
   goal. Every other link always pays the full target cost; the table and clutter always count.
