@@ -11,8 +11,11 @@ parsed into one database stay separate problems in Planner Arena. "Planners" are
     final cost REAL       final cost of the chosen run (``nan`` if it produced none)
     loss over min REAL    the scored loss over min in percent (a failed run scores the worst goal)
     chosen goal INTEGER   chosen yaw index, -1 for a trajectory initialisation
-    collision free BOOLEAN
-    solved BOOLEAN        the chosen run is collision free and did not fail (OMPL's own property)
+    collision free REAL   1 or 0; for a method scored as its exact expectation over the goals
+                          (``random``, status ``expectation``) the probability of a collision-free run
+    solved REAL           OMPL's own property, averaged by its ``bestPlannerConfigs`` views: 1 when
+                          the chosen run is collision free and did not fail, else 0 (an expectation:
+                          its probability)
     status ENUM           the chosen run's status, an index into the ``status`` enum type below
                           (Planner Arena draws an enum as a stacked bar chart)
     time REAL             choosing time plus the chosen optimizer run's wall time, seconds; empty
@@ -49,13 +52,16 @@ RUN_PROPERTIES = (
     ("final cost", "REAL"),
     ("loss over min", "REAL"),
     ("chosen goal", "INTEGER"),
-    ("collision free", "BOOLEAN"),
-    ("solved", "BOOLEAN"),
+    ("collision free", "REAL"),
+    ("solved", "REAL"),
     ("status", "ENUM"),
     ("time", "REAL"),
 )
-#: OMPL stores an enum type once per database, by name: new statuses may only be appended.
-STATUS_ENUM = "|".join(("status", *STATUSES))
+#: A choice's status: a run's, or "expectation" for a distribution over the goals scored by its exact
+#: expectation (harness.evaluation). OMPL stores an enum type once per database, by name: new
+#: statuses may only be appended.
+CHOICE_STATUSES = (*STATUSES, "expectation")
+STATUS_ENUM = "|".join(("status", *CHOICE_STATUSES))
 PROGRESS_PROPERTIES = (("time", "REAL"), ("iteration", "INTEGER"), ("cost", "REAL"))
 
 
@@ -104,10 +110,11 @@ def _run_line(row: Mapping[str, Any]) -> str:
         values[4] = "0"  # solved: nothing usable was chosen
     else:
         status = str(row["status"])
-        solved = bool(row["collision_free"]) and not bool(row["failed"]) and status not in FAILED_STATUSES
+        free = float(row["collision_free"])  # a flag, or a probability for an expectation
+        failed = bool(row["failed"]) or status in FAILED_STATUSES
         values = [_real(row["chosen_cost"]), _real(row["loss_over_min_pct"]), str(int(row["chosen_yaw_index"])),
-                  "1" if bool(row["collision_free"]) else "0", "1" if solved else "0",
-                  str(STATUSES.index(status)) if status in STATUSES else "", _real(run_time_s(row))]
+                  _real(free), _real(0.0 if failed else free),
+                  str(CHOICE_STATUSES.index(status)) if status in CHOICE_STATUSES else "", _real(run_time_s(row))]
     return "".join(f"{v}; " for v in values)  # every value is followed by "; " (run_measurement)
 
 

@@ -166,7 +166,7 @@ def test_ompl_log_follows_the_grammar(run_dir):
     logs = parse_logs((out / "ompl.log").read_text())
     assert [log["experiment"] for log in logs] == [f"synthetic/{e.name}" for e in experiments]
     for log, exp in zip(logs, experiments):
-        assert log["enums"] == ["status|" + "|".join(STATUSES)]
+        assert log["enums"] == ["status|" + "|".join((*STATUSES, "expectation"))]
         statuses = log["enums"][0].split("|")[1:]
         assert log["version"][0] == "goalset-harness"
         assert log["setup"][0] == "suite synthetic" and log["time_limit"] == 120.0
@@ -174,20 +174,20 @@ def test_ompl_log_follows_the_grammar(run_dir):
         assert [p["name"] for p in log["planners"]] == [m.label for m in exp.methods]
         for p, m in zip(log["planners"], exp.methods):
             assert p["properties"] == [("final cost", "REAL"), ("loss over min", "REAL"),
-                                       ("chosen goal", "INTEGER"), ("collision free", "BOOLEAN"),
-                                       ("solved", "BOOLEAN"), ("status", "ENUM"), ("time", "REAL")]
+                                       ("chosen goal", "INTEGER"), ("collision free", "REAL"),
+                                       ("solved", "REAL"), ("status", "ENUM"), ("time", "REAL")]
             assert p["progress"] is None  # no cost histories given
             assert p["common"]["variant"] == (m.variant or "none")
             assert len(p["runs"]) == len(m.choices) == 8  # one run per test situation
             for run, choice in zip(p["runs"], m.choices.to_dict("records")):
                 if choice["excluded"]:
-                    assert run.pop("solved") is False  # nothing usable was chosen
+                    assert run.pop("solved") == 0.0  # nothing usable was chosen
                     assert set(run.values()) == {None}  # empty data: NULL in OMPL's database
                     continue
                 assert statuses[run["status"]] == choice["status"]
-                assert run["solved"] == (bool(choice["collision_free"]) and not choice["failed"])
+                assert run["solved"] == (0.0 if choice["failed"] else float(choice["collision_free"]))
                 assert run["chosen goal"] == choice["chosen_yaw_index"]
-                assert run["collision free"] == bool(choice["collision_free"])
+                assert run["collision free"] == float(choice["collision_free"])
                 assert math.isclose(run["loss over min"], choice["loss_over_min_pct"], rel_tol=1e-12)
                 assert math.isclose(run["final cost"], choice["chosen_cost"], rel_tol=1e-12)
                 if np.isfinite(choice["run_wall_s"]):
@@ -247,7 +247,8 @@ def test_nan_cost_of_a_failed_run_is_written_as_nan(tmp_path, tables, dataset):
     write_outputs(tmp_path / "o", suite, path, [result], pd.DataFrame(), None, dataset, figures=False)
     (log,) = parse_logs((tmp_path / "o" / "ompl.log").read_text())
     runs = [r for r in log["planners"][0]["runs"] if r["final cost"] is not None]
-    assert runs and all(math.isnan(r["final cost"]) and r["collision free"] is False for r in runs)
+    assert runs and all(math.isnan(r["final cost"]) and r["collision free"] == 0.0 and r["solved"] == 0.0
+                        for r in runs)
     assert all(r["loss over min"] > 0 for r in runs)  # scored as the worst goal
 
 
@@ -323,11 +324,11 @@ def test_ompl_own_parser_reads_the_log_and_computes_the_best_planner_views(run_d
     assert per_exp == sum(len(e.methods) for e in experiments)
     # OMPL's mean of `solved` for one planner equals ours
     m = experiments[0].methods[0]
-    solved = (m.choices["collision_free"].astype(bool) & ~m.choices["failed"].astype(bool)).to_numpy()
+    solved = np.where(m.choices["failed"].astype(bool), 0.0, m.choices["collision_free"].astype(float))
     got = con.execute("SELECT AVG(r.solved) FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid "
                       "WHERE p.name = ? AND r.experimentid = 1", (m.label,)).fetchone()[0]
     assert got == pytest.approx(solved.mean())
     enums = con.execute("SELECT description FROM enums WHERE name = 'status' ORDER BY value").fetchall()
-    assert [e[0] for e in enums] == list(STATUSES)
+    assert [e[0] for e in enums] == [*STATUSES, "expectation"]
     n_progress = con.execute("SELECT COUNT(*) FROM progress").fetchone()[0]
     assert n_progress > 0
