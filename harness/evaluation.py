@@ -433,25 +433,38 @@ def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
     return out
 
 
-def _low_cost_fit_error(learner: Any, situations: list[_ValidationSituation]) -> tuple[float, int]:
-    """RMSE of the learner's predicted cost (``score``) on the low- and medium-cost validation rows.
+@dataclass
+class _LowCostRows:
+    """The low- and medium-cost validation examples (paper Fig. 6 right), pooled into one table:
+    the usable rows whose cost is at most the :data:`LOW_MEDIUM_QUANTILE` quantile of every usable
+    validation cost. Prepared once per search; a cost prediction is per row, so one call scores all."""
 
-    Those rows are the usable ones whose cost is at most the :data:`LOW_MEDIUM_QUANTILE` quantile of
-    every usable validation cost (paper Fig. 6 right: "the fit error of a validation set of medium
-    and low cost examples"). Returns the error and the number of rows it is taken over.
-    """
-    usable = [s.usable for s in situations]
-    pooled = np.concatenate([s.cost[ok] for s, ok in zip(situations, usable)]) if situations else np.array([])
-    if not pooled.size:
+    rows: GoalTable | None
+    cost: np.ndarray
+
+    @classmethod
+    def of(cls, situations: list[_ValidationSituation]) -> "_LowCostRows":
+        pooled = np.concatenate([s.cost[s.usable] for s in situations]) if situations else np.array([])
+        if not pooled.size:
+            return cls(None, pooled)
+        cut = float(np.quantile(pooled, LOW_MEDIUM_QUANTILE))
+        frames, costs = [], []
+        for s in situations:
+            keep = s.usable & (s.cost <= cut)
+            if keep.any():
+                frames.append(s.hidden.frame[keep])
+                costs.append(s.cost[keep])
+        first = situations[0].hidden
+        table = GoalTable(pd.concat(frames, ignore_index=True), first.feature_columns, None, first.extras)
+        return cls(table, np.concatenate(costs))
+
+
+def _low_cost_fit_error(learner: Any, rows: _LowCostRows) -> tuple[float, int]:
+    """RMSE of the learner's predicted cost (:func:`harness.api.predict_cost`) on the low- and
+    medium-cost validation examples, and their number."""
+    if rows.rows is None:
         return float("nan"), 0
-    cut = float(np.quantile(pooled, LOW_MEDIUM_QUANTILE))
-    errors = []
-    for s, ok in zip(situations, usable):
-        keep = ok & (s.cost <= cut)
-        if keep.any():
-            predicted = predict_cost(learner, s.hidden)
-            errors.append(predicted[keep] - s.cost[keep])
-    e = np.concatenate(errors)
+    e = predict_cost(learner, rows.rows) - rows.cost
     return float(np.sqrt(np.mean(e ** 2))), int(e.size)
 
 
@@ -492,6 +505,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
     if run.grid and validation is not None:
         criterion = _criterion(factory, run.variant)
         situations = prepared if prepared is not None else _prepare_validation(validation)
+        low_cost = _LowCostRows.of(situations) if criterion == "low_cost_fit_error" else None
         best_value = np.inf
         for combo in _grid_combinations(run.grid):
             learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
@@ -499,7 +513,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
             entry = {"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations,
                      "criterion": criterion, "criterion_value": loss}
             if criterion == "low_cost_fit_error":
-                entry["criterion_value"], entry["n_rows"] = _low_cost_fit_error(learner, situations)
+                entry["criterion_value"], entry["n_rows"] = _low_cost_fit_error(learner, low_cost)
             curve.append(entry)
             value = entry["criterion_value"]
             if np.isfinite(value) and value < best_value:  # strict: ties keep the first in grid order
