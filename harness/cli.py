@@ -21,6 +21,7 @@ LAZY_COMMANDS = {
     "inspect": ("harness.inspect", "inspect_command"),
     "compare": ("harness.report.compare", "compare_command"),
     "render": ("harness.report.render", "render_command"),
+    "merge": ("harness.shards", "merge_command"),
     "export": ("harness.interop.cli", "export_group"),
     "import": ("harness.interop.cli", "import_group"),
 }
@@ -131,14 +132,26 @@ def list_cmd(as_json, strict_plugins):
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
 @click.option("--scheduler", default=None, help="Dask scheduler address tcp://host:port (dask executor).")
 @click.option("--fresh", is_flag=True, help="Ignore cached runs and recompute everything.")
+@click.option("--shard", default=None, metavar="K/N",
+              help="Compute only shard K of N of the experience into the cache and stop (CI matrices; "
+                   "then `harness merge`).")
 @strict_option
-def run_cmd(suite, out_dir, cache_dir, executor, workers, scheduler, fresh, strict_plugins):
+def run_cmd(suite, out_dir, cache_dir, executor, workers, scheduler, fresh, shard, strict_plugins):
     """Run SUITE end to end and write leaderboards, figures and a report."""
     from harness.pipeline import run_suite
 
     plugins = _plugins(strict_plugins)
+    if shard is not None:
+        from harness.shards import parse_shard
+
+        shard = parse_shard(shard)
     result = run_suite(suite, out_dir=out_dir, cache_dir=cache_dir, executor=executor, workers=workers,
-                       scheduler=scheduler, fresh=fresh, plugins=plugins)
+                       scheduler=scheduler, fresh=fresh, plugins=plugins, shard=shard)
+    if result.shard is not None:
+        s = result.shard
+        click.echo(f"shard {s['shard']}: {s['runs']} runs ({s['optimizer_runs']} computed, {s['cached_runs']} "
+                   f"cached), failures: {s['failures'] or 'none'}; wrote {result.out_dir}/shard.json", err=True)
+        sys.exit(result.exit_code)
     _print_leaderboard(result.leaderboard)
     click.echo(f"wrote {result.out_dir}/leaderboard.md, leaderboard.json, report.html and figures/", err=True)
     if result.exit_code == EXIT_FAILED:

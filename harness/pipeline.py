@@ -30,6 +30,7 @@ class RunResult:
     exit_code: int
     out_dir: Path
     leaderboard: dict = field(default_factory=dict)
+    shard: dict | None = None  # `--shard K/N`: what the shard computed (harness/shards.py); no leaderboard
 
 
 # ---------------------------------------------------------------------------------------------
@@ -60,7 +61,8 @@ def _n_waypoints(suite: Suite, plugins: PluginManager) -> int:
 
 
 def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process", workers=None,
-              scheduler=None, fresh: bool = False, plugins: PluginManager | None = None) -> RunResult:
+              scheduler=None, fresh: bool = False, plugins: PluginManager | None = None,
+              shard=None) -> RunResult:
     from harness.evaluation import pool_replications
     from harness.executors import make_executor
     from harness.report import write_outputs
@@ -96,7 +98,12 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                 if suite.replications > 1:
                     log.info("replication %d of %d", r + 1, suite.replications)
                 reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
-                                       opt_params, feature_plugins, method_factories, stage))
+                                       opt_params, feature_plugins, method_factories, stage, shard))
+        if shard is not None:  # a CI-matrix shard stops after its slice of the experience
+            from harness.shards import write_shard_summary
+
+            done = write_shard_summary(out, suite, shard, [rep.summary for rep in reps])
+            return RunResult(exit_code=3 if done["failures"] else 0, out_dir=out, shard=done)
         first = reps[0]
         experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
         images = None
@@ -175,7 +182,7 @@ def _stack(frames: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fresh: bool, plugins,
-               opt_params: dict, feature_plugins, method_factories, stage) -> _Replication:
+               opt_params: dict, feature_plugins, method_factories, stage, shard=None) -> _Replication:
     """Situations -> goal sets -> experience -> features -> methods for one replication's suite."""
     from harness.experience import build_experience, make_spec
     from harness.features import build_feature_table
@@ -192,9 +199,15 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
         for split in worlds for w in worlds[split] for goal in w.goal_set.goals
     ]
+    if shard is not None:
+        from harness.shards import shard_specs
+
+        specs = shard_specs(specs, shard)
     runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
                                      retries=suite.execution.retries)
     stage(_stage_name("experience", replication))
+    if shard is not None:
+        return _Replication(worlds, runs, summary, runs, [], None)
     noise_floor = None
     if replication == 0:  # the optimizer's noise is a property of the optimizer, measured once
         from harness.noise_floor import measure_noise_floor

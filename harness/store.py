@@ -361,7 +361,26 @@ class Store:
     def keys(self) -> list[str]:
         return [r[0] for r in self._db.execute("SELECT run_key FROM runs ORDER BY run_key")]
 
-    # -- writing -----------------------------------------------------------------------------
+    def read(self, key: str) -> tuple[dict, np.ndarray | None, np.ndarray | None]:
+        """The stored row of ``key``, its verified trajectory and cost history (``None`` where the
+        run has none), leaving everything in place (``harness merge`` reads other caches with it).
+
+        Raises
+        ------
+        StoreError
+            The run is not stored, or its artifact is missing or damaged (the message says which).
+        """
+        row = self._select(key)
+        if row is None:
+            raise StoreError(f"run {key} is not in the store {self.db_path}")
+        traj, problem = self._check_artifact(row)
+        if problem:
+            raise StoreError(f"run {key} in {self.db_path}: {problem} artifact {self.directory / row['artifact']}")
+        history = None
+        if traj is not None:  # verified just now: the history comes from the same bytes
+            history = _load_npz_bytes((self.directory / row["artifact"]).read_bytes(), _HISTORY_NAME)
+        return row, traj, history
+
     def put(self, row: dict, trajectory: np.ndarray | None) -> None:
         """Store a finished run; the first row stored for a key wins (see :meth:`commit`)."""
         self.commit(row, trajectory)
