@@ -78,7 +78,7 @@ def _num(value: Any, digits: int = 2) -> str:
 
 
 def _rows_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    head = ("<tr><th class='l'>method</th><th class='l'>variant</th><th>loss over min % (mean)</th>"
+    head = ("<tr><th>group</th><th class='l'>method</th><th class='l'>variant</th><th>loss over min % (mean)</th>"
             "<th>median</th><th>95 % CI</th><th>best goal</th><th>collision free</th><th>n</th><th>failed</th>"
             "<th>excluded</th><th class='l'>hyper-parameters</th><th>fit s</th><th>choose ms</th></tr>")
     body = []
@@ -88,7 +88,8 @@ def _rows_table(rows: Sequence[Mapping[str, Any]]) -> str:
         hp = ", ".join(f"{k}={v}" for k, v in sorted(r["hyperparameters"].items())) or "–"
         cls = " class='baseline'" if r["variant"] is None else ""
         body.append(
-            f"<tr{cls}><td class='l'>{_e(r['method'])}</td><td class='l'>{_e(r['variant'] or '–')}</td>"
+            f"<tr{cls}><td>{_num(r.get('rank_group'))}</td><td class='l'>{_e(r['method'])}</td>"
+            f"<td class='l'>{_e(r['variant'] or '–')}</td>"
             f"<td>{_num(loss['mean'])}</td><td>{_num(loss['median'])}</td>"
             f"<td>{'–' if not ci else f'[{ci[0]:.2f}, {ci[1]:.2f}]'}</td>"
             f"<td>{_num(r['best_goal_rate'])}</td><td>{_num(r['collision_free_rate'])}</td>"

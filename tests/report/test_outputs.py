@@ -99,6 +99,7 @@ def test_figures_exist_when_their_data_exists(written):
     html = (out / "report.html").read_text()
     assert "figures/paired_main.png" in html and "Paired win rates (main)" in html
     assert "figures/validation_main.png" in html and "Validation search (main)" in html
+    assert "<th>group</th>" in html  # the rank groups are in the report's tables too
 
 
 def test_leaderboard_carries_the_issue_15_fields(written):
