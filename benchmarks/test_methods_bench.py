@@ -17,7 +17,7 @@ from harness.checks import synthetic_goal_table
 from harness.evaluation import evaluate_method
 from harness.executors import make_executor
 from harness.suite import load_suite
-from harness.world.builder import build_worlds
+from harness.worlds import build_worlds
 from harness.world.robot import load_robot
 
 

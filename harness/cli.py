@@ -20,7 +20,7 @@ from harness.errors import EXIT_FAILED, EXIT_INTERRUPTED, HarnessError
 LAZY_COMMANDS = {
     "inspect": ("harness.inspect", "inspect_command"),
     "compare": ("harness.report.compare", "compare_command"),
-    "render": ("harness.report.render", "render_command"),
+    "render": ("harness.report.render_cli", "render_command"),
     "merge": ("harness.shards", "merge_command"),
     "export": ("harness.interop.cli", "export_group"),
     "import": ("harness.interop.cli", "import_group"),

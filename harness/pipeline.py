@@ -19,7 +19,7 @@ from harness.api import GoalTable, learner_grid, learner_variants, optimizer_n_w
 from harness.errors import BadInputError
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.suite import Suite, load_suite
-from harness.world.builder import World, build_worlds  # noqa: F401 (re-exported)
+from harness.worlds import World, build_worlds  # noqa: F401 (re-exported)
 
 log = logging.getLogger("harness")
 
@@ -108,7 +108,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
         images = None
         if suite.report.render and suite.report.figures:
-            from harness.report.render import report_images
+            from harness.report.pictures import report_images
 
             # pictures show situations of replication 0 (situation ids repeat across replications)
             images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)

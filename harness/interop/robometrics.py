@@ -167,7 +167,8 @@ def situations_from_problems(doc: Mapping[str, Sequence[Mapping]], robot, yaw_sa
     """
     from harness.suite import GoalSetSpec
     from harness.world.goalset import grasp_region_for, yaw_samples as yaws_of
-    from harness.world.situations import Situation, goal_set_for
+    from harness.world.situations import Situation
+    from harness.worlds import goal_set_for
 
     if not isinstance(doc, Mapping) or not doc:
         raise BadInputError(f"{source}: a robometrics file maps problem-set names to lists of problems")

@@ -38,7 +38,7 @@ class FixedSituation:
 
 def situations_payload(worlds_by_split: Mapping[str, Sequence[Any]], robot_name: str, yaw_samples: int,
                        grasp_height: float) -> dict:
-    """The JSON document of this module for built worlds (``harness.world.builder.World``)."""
+    """The JSON document of this module for built worlds (``harness.worlds.World``)."""
     splits = {split: [FixedSituation(w.situation, [(g.yaw_index, g.yaw, g.q) for g in w.goal_set.goals])
                       for w in worlds] for split, worlds in worlds_by_split.items()}
     return payload_of(splits, robot_name, yaw_samples, grasp_height)

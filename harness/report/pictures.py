@@ -214,6 +214,7 @@ def load_trajectory(store, run_key) -> tuple[np.ndarray | None, str]:
 # ---------------------------------------------------------------------------------------------
 def _is_oracle(method: str) -> bool:
     """The oracle sees the outcomes: its choice is the best goal by definition, not worth a picture."""
+    from harness.api import needs_outcomes
     from harness.errors import UnknownPluginError
     from harness.plugins import get_plugin_manager
 
@@ -221,7 +222,7 @@ def _is_oracle(method: str) -> bool:
         factory = get_plugin_manager().get("learners", method).factory
     except UnknownPluginError:  # results of a learner not installed here
         return method == "oracle"
-    return bool(getattr(factory, "needs_outcomes", False))
+    return needs_outcomes(factory)
 
 
 def best_method(experiment):

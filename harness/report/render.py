@@ -12,14 +12,11 @@ hidden; a solid body behind a ghost shows through it). Robots drawn over one ano
 0.1 mm apart along the viewing direction (:data:`LAYER_SHIFT`) so that coincident links do not
 z-fight: the later configuration covers the earlier one.
 
-Three entry points:
-
-* :func:`render_scene` — arrays (RGB and pybullet's segmentation mask) for one picture;
-* :data:`render_command` — ``harness render SUITE --split NAME --situation I ...``
-  (:mod:`harness.report.render_cli`);
-* :func:`report_images` — the PNGs the HTML report embeds (one Fig. 7 picture per experiment and
-  the polar plot's situation with every goal coloured by its final cost;
-  :mod:`harness.report.pictures`).
+This module only draws: :func:`build_bodies` puts a situation and robot configurations into a
+pybullet client, :func:`render_scene` returns the arrays (RGB and pybullet's segmentation mask) of
+one picture. What a picture shows is decided by :mod:`harness.report.pictures` (which also makes
+the report's pictures, ``report_images``), and ``harness render`` is
+:mod:`harness.report.render_cli`; both import this module, never the other way round.
 """
 
 from __future__ import annotations
@@ -49,7 +46,7 @@ GHOST_RGBA: Rgba = (0.45, 0.70, 1.00, 0.40)  # alpha = opacity of the composited
 
 TINT_STRENGTH = 0.65  # share of the tint in a tinted link's colour; the rest keeps the link's shading
 N_GHOSTS = 4
-LAYER_SHIFT = 1e-4  # m, depth step between overlaid robots, against z-fighting (see build_world)
+LAYER_SHIFT = 1e-4  # m, depth step between overlaid robots, against z-fighting (see build_bodies)
 
 
 @dataclass(frozen=True)
@@ -241,8 +238,8 @@ def get_configuration(p, client: int, body: int, robot) -> np.ndarray:
     return np.array([p.getJointState(body, j, physicsClientId=client)[0] for j in active])
 
 
-def build_world(p, client: int, situation, robot, configurations: Sequence[tuple[np.ndarray, Rgba | None]],
-                ghosts: np.ndarray | None = None, camera: Camera = DEFAULT_CAMERA) -> BodyIds:
+def build_bodies(p, client: int, situation, robot, configurations: Sequence[tuple[np.ndarray, Rgba | None]],
+                 ghosts: np.ndarray | None = None, camera: Camera = DEFAULT_CAMERA) -> BodyIds:
     """Create the scene, the floor, the robots and the ghosts in ``client``; return their ids."""
     colours = {"table": TABLE_RGBA, "target": TARGET_RGBA}
     prims = _primitives(situation)
@@ -320,7 +317,7 @@ def render_scene(situation, robot, configurations: Sequence[tuple[np.ndarray, Rg
     if client < 0:
         raise RuntimeError("pybullet could not start a DIRECT client")
     try:
-        ids = build_world(p, client, situation, robot, configurations, ghosts if len(ghosts) else None,
+        ids = build_bodies(p, client, situation, robot, configurations, ghosts if len(ghosts) else None,
                           camera)
         rgb, seg = _snapshot(p, client, width, height, camera)
         if ids.ghosts:
@@ -369,18 +366,3 @@ def annotate(rgb: np.ndarray, title: str, legend: Sequence[tuple[str, Rgba | Non
         draw.text((x, y), note, fill=(150, 30, 20), font=font)
         y += int(1.3 * size)
     return np.asarray(img)
-
-
-def __getattr__(name: str):
-    # The picture builders and the CLI live in their own modules; they are reachable from here
-    # because harness.cli loads ``harness.report.render:render_command`` and the pipeline
-    # ``harness.report.render:report_images``.
-    if name == "render_command":
-        from harness.report.render_cli import render_command
-
-        return render_command
-    if name == "report_images":
-        from harness.report.pictures import report_images
-
-        return report_images
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,8 +1,9 @@
 """``harness render SUITE --split NAME --situation I [--method M] [--goals] --out FILE.png``.
 
-Reads the situation from the suite (sampled exactly as ``harness run`` samples it), the final
-costs from the run directory's ``runs.csv``, a method's choice from its ``choices.csv`` and the
-chosen run's trajectory from the experience cache, then renders offscreen
+Reads the situation and its goal set from the suite and ``--cache`` (built by
+:func:`harness.worlds.build_world`, exactly as ``harness run`` builds them), the final costs from
+the run directory's ``runs.csv``, a method's choice from its ``choices.csv`` and the chosen run's
+trajectory from the same cache, then renders offscreen
 (:mod:`harness.report.render`) or, with ``--gui``, opens pybullet's GUI and replays the trajectory.
 """
 
@@ -31,7 +32,7 @@ from harness.report.render import (
     MIN_WIDTH,
     NATURAL_RGBA,
     Camera,
-    build_world,
+    build_bodies,
     get_configuration,
     ghost_waypoints,
     set_configuration,
@@ -97,9 +98,9 @@ def select_choice(choices, method: str, situation_id: str, experiment: str | Non
 
 def _open_store(cache_dir):
     """The experience store if its directory exists (rendering never creates a cache)."""
-    from harness.store import Store, default_cache_dir
+    from harness.store import Store
 
-    path = Path(cache_dir).expanduser() if cache_dir else default_cache_dir()
+    path = _cache_root(cache_dir)
     if not path.is_dir():
         return None, f"no experience cache at {path}: trajectory not shown"
     return Store.open(path), ""
@@ -115,25 +116,17 @@ def check_situation(suite, split: str, index: int, where: str) -> None:
                             f"situations (0..{count - 1})")
 
 
-def _world(suite, split: str, index: int, robot):
-    """Situation ``index`` of the split with its goal set, built exactly as ``harness run`` builds it
-    (:mod:`harness.world.builder`: same redraws, same cached goal sets)."""
+def _cache_root(cache_dir) -> Path:
     from harness.store import default_cache_dir
-    from harness.world.builder import build_world
-    from harness.world.situations import check_split
 
-    spec = suite.splits[split]
-    check_split(split, spec, robot)
-    return build_world(split, spec, index, robot, suite.task.goal_set, default_cache_dir() / "goalsets")
+    return Path(cache_dir).expanduser() if cache_dir else default_cache_dir()
 
 
-def _situation(suite, split: str, index: int, robot):
-    return _world(suite, split, index, robot).situation
-
-
-def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: bool, run_dir: Path,
+def build_cli_picture(suite, world, robot, method: str | None, goals_flag: bool, run_dir: Path,
                       cache_dir, experiment: str | None) -> Picture:
-    """What ``harness render`` shows (see :data:`render_command`)."""
+    """What ``harness render`` shows (see :data:`render_command`) of ``world``
+    (a :class:`harness.worlds.World`: the situation with the goal set ``harness run`` used)."""
+    situation = world.situation
     sid = situation.situation_id
     runs = _read_table(run_dir, "runs") if run_dir.is_dir() else None
     if method is None:
@@ -145,7 +138,6 @@ def build_cli_picture(suite, situation, robot, method: str | None, goals_flag: b
         if not len(goals):  # no runs to read the goals from: solve the IK as the run would
             if runs is None:
                 note = f"no runs.csv in {run_dir} (pass --run DIR of a finished run)"
-            world = _world(suite, situation.split, situation.index, robot)
             goals, _ = situation_goals(situation, None, world.goal_set)
         return goals_picture(situation, goals, f"{suite.name}: {sid}, every goal by final cost", note)
 
@@ -196,7 +188,7 @@ def show_gui(situation, robot, picture: Picture, camera: Camera = DEFAULT_CAMERA
     shown = None
     try:
         p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=client)
-        ids = build_world(p, client, situation, robot, picture.configurations, camera=camera)
+        ids = build_bodies(p, client, situation, robot, picture.configurations, camera=camera)
         view = np.asarray(camera.eye) - np.asarray(camera.target)
         dist = float(np.linalg.norm(view))
         p.resetDebugVisualizerCamera(
@@ -252,12 +244,16 @@ def _render_main(suite_path, split, index, method, experiment, goals_flag, run_d
         known = ", ".join(available_robots())
         raise BadInputError(f"{suite_path}: unknown robot {suite.robot!r}; known: {known}")
     robot = load_robot(suite.robot)
-    situation = _situation(suite, split, index, robot)
+    from harness.worlds import build_world
+
+    # the situation and goal set exactly as `harness run` built them, from the same --cache
+    world = build_world(suite, robot, split, index, _cache_root(cache_dir))
+    situation = world.situation
     run = Path(run_dir) if run_dir else Path("runs") / suite.name
     if method is not None and not run.is_dir():
         raise BadInputError(f"--method needs the run directory of a finished `harness run`; {run} does not "
                             "exist (pass --run DIR)")
-    picture = build_cli_picture(suite, situation, robot, method, goals_flag, run, cache_dir, experiment)
+    picture = build_cli_picture(suite, world, robot, method, goals_flag, run, cache_dir, experiment)
     if out is not None:
         t0 = time.perf_counter()
         rgb = render_picture(picture, situation, robot, width, height)
@@ -288,7 +284,7 @@ def _render_main(suite_path, split, index, method, experiment, goals_flag, run_d
 @click.option("--run", "run_dir", type=click.Path(file_okay=False), default=None,
               help="Run directory with runs.csv and choices.csv (default: runs/<suite name>).")
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="HARNESS_CACHE", default=None,
-              help="Experience cache with the trajectories (default: $HARNESS_CACHE or the user cache).")
+              help="The run's cache: its goal sets and trajectories (default: $HARNESS_CACHE or the user cache).")
 @click.option("--gui", is_flag=True, help="Open pybullet's GUI with the scene and replay the trajectory.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="PNG file to write.")
 @click.option("--width", type=click.IntRange(min=MIN_WIDTH), default=960, show_default=True)

@@ -245,7 +245,7 @@ def sample_situation(split_name: str, spec, robot, index: int, attempt: int = 0)
     """Situation ``index`` of a split (its generator: ``SeedSequence([spec.seed, index])``).
 
     ``attempt > 0`` draws a replacement for a situation the caller rejected (too few usable goals,
-    see :func:`harness.world.builder.build_world`) from ``SeedSequence([spec.seed, index, attempt])``.
+    see :mod:`harness.worlds`) from ``SeedSequence([spec.seed, index, attempt])``.
     """
     entropy = [int(spec.seed), int(index)] + ([int(attempt)] if attempt else [])
     rng = np.random.default_rng(np.random.SeedSequence(entropy))
@@ -270,17 +270,3 @@ def sample_situations(split_name: str, spec, robot) -> list[Situation]:
     """
     check_split(split_name, spec, robot)
     return [sample_situation(split_name, spec, robot, i) for i in range(spec.count)]
-
-
-def goal_set_for(situation: Situation, robot, goal_spec=None):
-    """The situation's goal set with the suite's goal-set parameters (``harness.suite.GoalSetSpec``;
-    defaults when None); IK restarts are seeded by the situation's key. Raises
-    :class:`SceneError` naming the split if every goal is dropped."""
-    from harness.suite import GoalSetSpec
-    from harness.world.goalset import build_goal_set, require_goals
-
-    g = goal_spec or GoalSetSpec()
-    seed = int(situation.key()[:8], 16)
-    gs = build_goal_set(robot, situation.scene(), np.asarray(situation.start), n_yaw=g.yaw_samples,
-                        grasp_height=g.grasp_height, ik_restarts=g.ik_restarts, seed=seed)
-    return require_goals(gs, situation)

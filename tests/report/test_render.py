@@ -47,7 +47,8 @@ from harness.report.write import choices_frame
 from harness.store import RUN_COLUMNS, Store
 from harness.suite import load_suite
 from harness.world.robot import load_robot
-from harness.world.situations import goal_set_for, sample_situations
+from harness.world.situations import sample_situations
+from harness.worlds import goal_set_for
 
 W, H = 200, 150  # small pictures keep the tests fast; the size test renders the default size
 
@@ -422,3 +423,41 @@ def test_gui_replays_the_trajectory(worlds, robot, monkeypatch):
     monkeypatch.setattr(pybullet, "GUI", pybullet.DIRECT)
     shown = render_cli.show_gui(w.situation, robot, pic, step_s=0.0, replays=1)
     np.testing.assert_allclose(shown, traj[-1], atol=1e-9)
+
+
+def test_cli_reads_goal_sets_from_its_cache(suite_path, tmp_path):
+    """--cache is the run's cache for the goal sets too: render builds the world there, and what the
+    cache holds is what it draws (no second cache elsewhere)."""
+    import re
+
+    cache = tmp_path / "cache"
+    args = (suite_path, "--split", "test", "--situation", "0", "--goals", "--run", tmp_path / "nothing",
+            "--cache", cache, "--width", MIN_WIDTH, "--height", MIN_HEIGHT, "--out", tmp_path / "goals.png")
+    res = _cli(*args)
+    assert res.exit_code == 0, res.output
+    (entry,) = sorted((cache / "goalsets").glob("*.json"))  # situation 0 kept its first draw
+    shown = int(re.search(r"(\d+) robot configurations", res.output).group(1))
+    data = json.loads(entry.read_text())
+    assert shown == 1 + len(data["goals"]) and len(data["goals"]) > 3  # the start and every goal
+    data["goals"] = data["goals"][:3]
+    entry.write_text(json.dumps(data))
+    res = _cli(*args)
+    assert res.exit_code == 0, res.output
+    assert "4 robot configurations" in res.output
+
+
+def test_the_report_modules_import_no_caller():
+    """render draws, pictures decides what to draw, render_cli is the command: no import circle."""
+    import ast
+    from pathlib import Path
+
+    import harness.report as report
+
+    folder = Path(report.__file__).parent
+
+    def imports(name):
+        tree = ast.parse((folder / f"{name}.py").read_text())
+        return {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+
+    assert not {"harness.report.pictures", "harness.report.render_cli"} & imports("render")
+    assert "harness.report.render_cli" not in imports("pictures")

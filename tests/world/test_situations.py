@@ -9,7 +9,8 @@ from harness.errors import SceneError
 from harness.suite import SplitSpec
 from harness.world.collision import CollisionChecker
 from harness.world.robot import load_robot
-from harness.world.situations import Situation, goal_set_for, sample_situation, sample_situations
+from harness.world.situations import Situation, sample_situation, sample_situations
+from harness.worlds import goal_set_for
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""build_worlds through an executor: the serial path's worlds, the driver's cache, clear failures."""
+"""build_worlds in the driver and through an executor: the same worlds, the driver's cache, clear failures."""
 
 import json
 
@@ -8,7 +8,7 @@ import pytest
 from harness.errors import SceneError
 from harness.executors import Executor, RunFailure, SerialExecutor, make_executor
 from harness.suite import load_suite
-from harness.world.builder import MAX_REDRAWS, build_worlds
+from harness.worlds import MAX_REDRAWS, build_world, build_worlds
 from harness.world.robot import load_robot
 
 # min_goals 6 of 8 with clutter close to the bottle: several situations need redraws (one needs 12)
@@ -153,3 +153,19 @@ def test_exhausted_redraws_report_as_in_the_serial_path(robot, tmp_path):
     assert str(parallel.value) == str(serial.value)
     assert f"split 'train', situation 0: {MAX_REDRAWS + 1} draws in a row" in str(serial.value)
     assert len(ex.items) == 2 * (MAX_REDRAWS + 1)
+
+
+def test_one_situation_is_the_one_build_worlds_builds(serial_worlds, suite, robot, tmp_path):
+    """``inspect --situation`` and ``render`` build one situation: the same draw, the same goals,
+    and from the cache directory they are given."""
+    redrawn = max(serial_worlds["train"], key=lambda w: w.redraws)
+    index = serial_worlds["train"].index(redrawn)
+    one = build_world(suite, robot, "train", index, tmp_path)
+    _assert_same({"train": [redrawn]}, {"train": [one]})
+    assert len(list((tmp_path / "goalsets").glob("*.json"))) == redrawn.redraws + 1
+    # a second call reads that cache: an entry altered there is what it returns
+    entry = sorted((tmp_path / "goalsets").glob("*.json"), key=lambda f: f.stat().st_mtime)[-1]
+    data = json.loads(entry.read_text())
+    data["goals"] = data["goals"][:suite.task.goal_set.min_goals]
+    entry.write_text(json.dumps(data))
+    assert len(build_world(suite, robot, "train", index, tmp_path).goal_set.goals) == suite.task.goal_set.min_goals
