@@ -99,10 +99,14 @@ class Problem:
         ``signed_distance(points, include_target=True)`` (N,) and
         ``signed_distance_and_gradient(points, include_target=True)`` give the exact signed distance
         to their union (negative inside); ``arrays(include_target)`` the same primitives as arrays.
-        Every primitive counts for collision; which robot links may touch the target, and when, is
-        the world model's rule, not the optimizer's: ask
-        ``harness.world.collision.CollisionChecker(robot, scene)`` (``trajectory_collision_free``,
-        ``first_collision``) rather than re-deriving it.
+        The table and the clutter always count for collision; the target counts too, except for the
+        links the robot data file lists as ``allowed_target_contact`` (hand, fingers) during the
+        final approach into the grasp. That rule is the world model's (:mod:`harness.world.contact`),
+        not the optimizer's: an optimizer asks
+        ``harness.world.collision.CollisionChecker(robot, scene)`` —
+        ``trajectory_first_contact(trajectory)`` (first forbidden contact: normalised time and what
+        it touches) or ``trajectory_collision_free(trajectory)`` — and weights the target's cost with
+        the same module rather than re-deriving it.
     start : (n,) array
         Fixed first configuration ξ[0].
     goal : (n,) array
@@ -140,8 +144,10 @@ class OptimizerResult:
     goal : (n,) array
         The final goal configuration (``trajectory[-1]``; Goal Set CHOMP may have moved it).
     collision_free : bool
-        Whether the final trajectory is free of collisions by the world model's rule
-        (:meth:`harness.world.collision.CollisionChecker.trajectory_collision_free`).
+        Whether the final trajectory is free of forbidden contact by the world model's rule
+        (:meth:`harness.world.collision.CollisionChecker.trajectory_collision_free`). A trajectory
+        that is not gets ``status="collision"`` (a failed status): the benchmark never scores a
+        colliding run as a success.
     message : str
         Free text for a human (why it stopped); kept in ``runs.csv``.
     cost_history : array or None

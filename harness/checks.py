@@ -15,6 +15,7 @@ broken rule. :func:`synthetic_goal_table` builds such tables for tests with know
 from __future__ import annotations
 
 import copy
+import functools
 import pickle
 from collections.abc import Callable
 from typing import Any
@@ -58,7 +59,8 @@ def synthetic_goal_table(
     ``all_failed_situations`` situations fail everywhere (status ``"error"``); the last
     ``single_goal_situations`` have one goal. Heuristic columns ``start_goal_distance``,
     ``straight_line_obstacle_cost`` and ``goal_obstacle_cost`` (non-negative, about half the goals
-    0) are present but not features. ``trajectory(run_key)`` returns a (n_waypoints, n_dof) array
+    0) are present but not features; every feature and heuristic column also comes as
+    ``raw_<column>``, as in the pipeline's tables. ``trajectory(run_key)`` returns a (n_waypoints, n_dof) array
     unique to the run. The frame's index is shuffled labels, not 0..N-1, so label/position mix-ups
     show.
     """
@@ -103,6 +105,10 @@ def synthetic_goal_table(
     frame["start_goal_distance"] = rng.uniform(0.5, 3.0, size=n)
     frame["straight_line_obstacle_cost"] = rng.exponential(1.0, size=n)
     frame["goal_obstacle_cost"] = np.where(rng.random(n) < 0.5, 0.0, rng.exponential(0.2, size=n))
+    # the pipeline keeps every column before adaptation as raw_<column> (heuristics rank by those)
+    for col in [f"x{i}" for i in range(n_features)] + ["start_goal_distance", "straight_line_obstacle_cost",
+                                                         "goal_obstacle_cost"]:
+        frame[f"raw_{col}"] = frame[col].to_numpy(dtype=float)
     frame.index = rng.permutation(n) + 1000
 
     trajectories = {
@@ -324,3 +330,238 @@ def check_learner(
                 _call(where, f"fit with grid setting {setting}", "", tuned.fit, train)
                 _run_choices(tuned, rows[:2], seed, f"{where} with {setting}")
     return variants
+
+
+# --------------------------------------------------------------------------------------------
+# A small real world, for optimizer and feature checks (and a plugin author's unit tests)
+# --------------------------------------------------------------------------------------------
+def example_situation(robot: str = "panda", clutter: bool = True):
+    """A fixed table-top situation: the bottle at (0.46, 0.05) on the default table and, with
+    ``clutter``, one box beside it, the robot starting at its nominal configuration."""
+    from harness.world.robot import load_robot
+    from harness.world.scene import Box, Cylinder
+    from harness.world.situations import Situation
+
+    model = load_robot(robot)
+    obstacles = (Box((0.06, 0.06, 0.2), (0.46, -0.12, 0.3)),) if clutter else ()
+    return Situation(split="example", index=0, robot=robot, start=tuple(float(x) for x in model.nominal),
+                     table=Box((0.8, 1.2, 0.2), (0.75, 0.0, 0.1)),
+                     target=Cylinder(0.03, 0.2, (0.46, 0.05, 0.3)), obstacles=obstacles)
+
+
+def example_goal_set(situation=None, n_yaw: int = 8):
+    """The situation's goal set (real IK; yaw samples ``n_yaw``; :func:`example_situation` by default)."""
+    return _goal_set(situation or example_situation(), n_yaw)
+
+
+@functools.lru_cache(maxsize=8)
+def _goal_set(situation, n_yaw: int):
+    # IK costs about a second; checks of several plugins share one solution per situation
+    from harness.world.goalset import build_goal_set
+    from harness.world.robot import load_robot
+
+    robot = load_robot(situation.robot)
+    return build_goal_set(robot, situation.scene(), np.asarray(situation.start, dtype=float), n_yaw=n_yaw,
+                          ik_restarts=3)
+
+
+def example_problem(robot: str = "panda", goal_set: bool = True, goal: int = 0):
+    """A :class:`~harness.api.Problem` of :func:`example_situation`: towards its ``goal``-th goal,
+    constrained to the grasp region (Goal Set CHOMP) when ``goal_set``, else with a fixed goal."""
+    from harness.api import Problem
+    from harness.world.robot import load_robot
+
+    situation = example_situation(robot)
+    goals = example_goal_set(situation)
+    if not goals.goals:
+        raise RuntimeError(f"the example situation of {robot!r} has no reachable goal")
+    g = goals.goals[min(goal, len(goals.goals) - 1)]
+    return Problem(load_robot(robot), situation.scene(), np.asarray(situation.start, dtype=float),
+                   np.asarray(g.q, dtype=float), goals.region if goal_set else None)
+
+
+def example_feature_context(robot: str = "panda", n_waypoints: int = 16):
+    """A :class:`~harness.api.FeatureContext` of :func:`example_situation` (every kept goal)."""
+    from harness.api import FeatureContext
+    from harness.features import straight_lines
+    from harness.world.robot import load_robot
+
+    situation = example_situation(robot)
+    goals = example_goal_set(situation)
+    lines = straight_lines(np.asarray(situation.start, dtype=float), goals.configurations(), n_waypoints)
+    return FeatureContext(situation=situation, robot=load_robot(robot), scene=situation.scene(), goal_set=goals,
+                          straight_lines=lines)
+
+
+def _estimator_round_trip(where: str, est: Any) -> None:
+    """``__init__`` stores its keyword arguments verbatim (clone and set_params round trip)."""
+    if not hasattr(est, "get_params"):
+        return
+    p = est.get_params(deep=False)
+    twin = _call(where, "sklearn.base.clone", "; __init__ must only store its keyword arguments", clone, est)
+    if not _params_equal(twin.get_params(deep=False), p):
+        _fail(where, "clone(estimator).get_params() differs from get_params()")
+
+
+# --------------------------------------------------------------------------------------------
+# Optimizers
+# --------------------------------------------------------------------------------------------
+def _check_result(where: str, result: Any, problem, n_waypoints: int, fixed_goal: bool) -> None:
+    from harness.api import FAILED_STATUSES, STATUSES, OptimizerResult
+
+    if not isinstance(result, OptimizerResult):
+        _fail(where, f"solve must return harness.api.OptimizerResult, got {type(result).__name__}")
+    if result.status not in STATUSES:
+        _fail(where, f"status {result.status!r} is not one of {', '.join(STATUSES)}")
+    if result.status in FAILED_STATUSES and result.status != "collision":
+        _fail(where, f"solve failed on a small reachable problem: {result.status}: {result.message}")
+    n = problem.robot.n_dof
+    traj = np.asarray(result.trajectory)
+    if traj.shape != (n_waypoints, n):
+        _fail(where, f"trajectory has shape {traj.shape}; expected (n_waypoints, n_dof) = ({n_waypoints}, {n})")
+    if not np.isfinite(traj).all():
+        _fail(where, "trajectory is not finite")
+    if not np.allclose(traj[0], problem.start, atol=1e-9):
+        _fail(where, "trajectory[0] must be problem.start")
+    goal = np.asarray(result.goal, dtype=float)
+    if goal.shape != (n,) or not np.allclose(goal, traj[-1], atol=1e-9):
+        _fail(where, "goal must be the final configuration trajectory[-1]")
+    if fixed_goal and not np.allclose(traj[-1], problem.goal, atol=1e-6):
+        _fail(where, "with problem.region None the goal is fixed: trajectory[-1] must be problem.goal")
+    cost, prior, obstacle = float(result.cost), float(result.cost_prior), float(result.cost_obstacle)
+    if not (np.isfinite(cost) and cost > 0):
+        _fail(where, f"cost must be positive and finite (the benchmark divides by it), got {cost!r}")
+    if not (prior > 0 and obstacle >= 0):
+        _fail(where, f"cost_prior must be positive and cost_obstacle non-negative, got {prior!r}, {obstacle!r}")
+    if not np.isclose(cost, prior + obstacle, rtol=1e-9, atol=1e-12):
+        _fail(where, f"cost ({cost!r}) must equal cost_prior + cost_obstacle ({prior + obstacle!r})")
+    if not isinstance(result.collision_free, (bool, np.bool_)):
+        _fail(where, f"collision_free must be a bool, got {type(result.collision_free).__name__}")
+    if result.status == "collision" and result.collision_free:
+        _fail(where, "status 'collision' with collision_free True")
+    if not isinstance(result.iterations, (int, np.integer)) or result.iterations < 0:
+        _fail(where, f"iterations must be a non-negative int, got {result.iterations!r}")
+    if not (np.isfinite(result.wall_s) and result.wall_s >= 0):
+        _fail(where, f"wall_s must be a non-negative number of seconds, got {result.wall_s!r}")
+
+
+def check_optimizer(cls_or_factory: Callable[..., Any], params: dict[str, Any] | None = None, *,
+                    robot: str = "panda", goal_set: bool | None = None, warm_up: bool = True) -> Any:
+    """Check that an optimizer honours the :class:`harness.api.Optimizer` contract on a small real
+    problem (:func:`example_problem`; keep ``params`` cheap, e.g. few iterations and waypoints).
+
+    Checks: ``__init__`` stores its parameters verbatim (clone round trip); ``version`` is a string;
+    the declared ``warm_up(robot_name)``, if any, runs (``warm_up=False`` skips it); ``solve`` returns
+    an :class:`~harness.api.OptimizerResult` whose trajectory has ``n_waypoints`` rows, starts at the
+    start and ends at ``goal``, whose cost is positive and equals ``cost_prior + cost_obstacle``,
+    whose status is known and not failed, and whose ``collision_free`` agrees with a ``collision``
+    status; ``solve`` neither modifies the problem nor depends on anything but it (two solves give
+    the same result; ``random_state`` is fixed when the optimizer has one); ``init`` (a trajectory of
+    ``n_waypoints`` rows) is accepted. ``goal_set`` chooses the problem: with the grasp region
+    (``True``), a fixed goal (``False``), or both (``None``, the default).
+
+    Returns the optimizer instance. Raises ``AssertionError`` naming the broken rule.
+    """
+    from harness.api import optimizer_n_waypoints, optimizer_version, optimizer_warm_up
+
+    params = dict(params or {})
+    name = getattr(cls_or_factory, "__name__", repr(cls_or_factory))
+    where = f"{name}({', '.join(f'{k}={v!r}' for k, v in params.items())})"
+    opt = _call(where, "the factory", "", lambda: cls_or_factory(**params))
+    if "random_state" in (opt.get_params(deep=False) if hasattr(opt, "get_params") else {}):
+        if opt.get_params(deep=False)["random_state"] is None:
+            opt.set_params(random_state=0)  # the harness sets it from the run key
+    _estimator_round_trip(where, opt)
+    if not isinstance(optimizer_version(opt), str) or not optimizer_version(opt):
+        _fail(where, "version must be a non-empty string (it is part of every cache key)")
+    hook = optimizer_warm_up(cls_or_factory)
+    if hook is not None and warm_up:
+        _call(where, "warm_up", "", hook, robot)
+    T = optimizer_n_waypoints(opt)
+    for constrained in ((True, False) if goal_set is None else (bool(goal_set),)):
+        problem = example_problem(robot, goal_set=constrained)
+        label = f"{where} on the {'goal-set' if constrained else 'fixed-goal'} example problem"
+        start, goal = problem.start.copy(), problem.goal.copy()
+        result = _call(label, "solve", "", opt.solve, problem)
+        _check_result(label, result, problem, T, fixed_goal=not constrained)
+        if not (np.array_equal(problem.start, start) and np.array_equal(problem.goal, goal)):
+            _fail(label, "solve modified problem.start or problem.goal")
+        again = _call(label, "solve (again)", "", opt.solve, problem)
+        if not (np.array_equal(again.trajectory, result.trajectory) and again.cost == result.cost):
+            _fail(label, "not deterministic: a second solve of the same problem gave a different result")
+        init = np.asarray(result.trajectory, dtype=float).copy()
+        from_init = _call(label, "solve(init=...)", "", opt.solve, problem, init)
+        _check_result(f"{label}, from init", from_init, problem, T, fixed_goal=not constrained)
+    return opt
+
+
+# --------------------------------------------------------------------------------------------
+# Features
+# --------------------------------------------------------------------------------------------
+def check_feature(cls_or_factory: Callable[..., Any], params: dict[str, Any] | None = None, *,
+                  robot: str = "panda", n_waypoints: int = 16) -> dict[str, np.ndarray]:
+    """Check that a feature plugin honours the :class:`harness.api.Feature` contract on a real
+    situation (:func:`example_feature_context`).
+
+    Checks: ``__init__`` stores its parameters verbatim; ``columns`` is a non-empty tuple of distinct
+    names, none reserved (identity, outcome or a reserved prefix); ``compute`` returns exactly the
+    declared columns, one finite number per kept goal (what the core's feature table accepts); it
+    does not modify the context; it is deterministic; it is per goal (with the goals in reverse
+    order the values come back reversed); and it copes with a situation of a single goal.
+
+    Returns the computed columns. Raises ``AssertionError`` naming the broken rule.
+    """
+    import dataclasses
+
+    from harness.api import FeatureContext, reserved_column
+    from harness.errors import BadInputError
+    from harness.features import compute_situation_features
+
+    params = dict(params or {})
+    name = getattr(cls_or_factory, "__name__", repr(cls_or_factory))
+    where = f"{name}({', '.join(f'{k}={v!r}' for k, v in params.items())})"
+    feature = _call(where, "the factory", "", lambda: cls_or_factory(**params))
+    _estimator_round_trip(where, feature)
+    columns = getattr(feature, "columns", None)
+    if not isinstance(columns, tuple) or not columns or not all(isinstance(c, str) for c in columns):
+        _fail(where, f"columns must be a non-empty tuple of column names, got {columns!r}")
+    if len(set(columns)) != len(columns):
+        _fail(where, f"columns names a column twice: {columns}")
+    reserved = [c for c in columns if reserved_column(c)]
+    if reserved:
+        _fail(where, f"columns {reserved} are reserved (identity, outcome or prefix): outcomes are never features")
+
+    context = example_feature_context(robot, n_waypoints)
+    n_goals = len(context.goal_set.goals)
+    lines = context.straight_lines.copy()
+    values = _call(where, "compute", "", feature.compute, context)
+    if not np.array_equal(context.straight_lines, lines):
+        _fail(where, "compute modified context.straight_lines")
+    try:
+        table = compute_situation_features(context.situation, context.robot, context.scene, context.goal_set,
+                                           [(name, feature)], n_waypoints)
+    except BadInputError as exc:
+        _fail(where, str(exc))
+    out = {c: table[c].to_numpy(dtype=float) for c in columns}
+    if set(values) != set(columns):
+        _fail(where, f"compute returned {sorted(values)}; it must return exactly its columns {list(columns)}")
+    for c in columns:
+        if not np.array_equal(np.asarray(values[c], dtype=float), out[c]):
+            _fail(where, f"not deterministic: column {c!r} differs between two computes of one situation")
+
+    order = slice(None, None, -1)
+    goals = dataclasses.replace(context.goal_set, goals=list(context.goal_set.goals)[order])
+    reversed_context = FeatureContext(context.situation, context.robot, context.scene, goals, lines[order])
+    flipped = _call(where, "compute (goals reversed)", "", feature.compute, reversed_context)
+    for c in columns:
+        if not np.allclose(np.asarray(flipped[c], dtype=float), out[c][order], rtol=1e-9, atol=1e-12):
+            _fail(where, f"column {c!r} is not per goal: with the goals reversed its values are not reversed")
+
+    if n_goals > 1:
+        one = dataclasses.replace(context.goal_set, goals=list(context.goal_set.goals)[:1])
+        single = _call(where, "compute (one goal)", "", feature.compute,
+                       FeatureContext(context.situation, context.robot, context.scene, one, lines[:1]))
+        for c in columns:
+            if np.asarray(single[c], dtype=float).shape != (1,):
+                _fail(where, f"column {c!r}: a situation with one goal needs one value")
+    return out
