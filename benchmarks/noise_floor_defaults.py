@@ -1,7 +1,7 @@
 """How the convergence defaults were chosen: the optimizer's noise floor and run time per variant.
 
 The noise floor (harness/noise_floor.py) is the relative change of a final cost when the straight
-line it starts from is bent by a negligible 0.01 rad bump; a leaderboard cannot resolve differences
+line it starts from is bent by a small bump (0.05 rad by default, ``--amplitude``); a leaderboard cannot resolve differences
 below it. For each variant of the stopping rule this script solves a fixed sample of (situation,
 goal) pairs twice, from the straight line and from the bumped one, and prints the median and 90th
 percentile of 100 |U' - U| / U, the median and 90th-percentile iterations and solve time, and how
@@ -11,7 +11,7 @@ convergence gap.
 Situations: 12 from the suite defaults (seed 1001) and 8 test-like (seed 1003: larger start
 perturbation, up to 4 clutter objects), 16 yaw samples, 60 pairs drawn with seed 0.
 
-    python benchmarks/noise_floor_defaults.py          # a few minutes on one core
+    python benchmarks/noise_floor_defaults.py [--amplitude RAD] [VARIANT-SUBSTRING ...]
 """
 
 from __future__ import annotations
@@ -23,16 +23,16 @@ import numpy as np
 from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
 
 from harness.api import Problem
-from harness.noise_floor import perturbed_line
+from harness.noise_floor import DEFAULT_AMPLITUDE, perturbed_line
 from harness.suite import SplitSpec
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
 from harness.world.situations import sample_situations
 
 VARIANTS = {
-    "tol 1e-3, 200 it (previous default)": {"convergence_tolerance": 1e-3, "max_iterations": 200},
+    "tol 1e-3, 200 it (the earlier default)": {"convergence_tolerance": 1e-3, "max_iterations": 200},
     "tol 1e-4, 500 it": {"convergence_tolerance": 1e-4, "max_iterations": 500},
-    "tol 1e-5, 1000 it": {"convergence_tolerance": 1e-5, "max_iterations": 1000},
+    "tol 1e-5, 1000 it (default)": {"convergence_tolerance": 1e-5, "max_iterations": 1000},
     "tol 1e-5, 1000 it, decay 0.7": {"convergence_tolerance": 1e-5, "max_iterations": 1000,
                                      "learning_rate_decay": 0.7},
     "tol 1e-6, 2000 it": {"convergence_tolerance": 1e-6, "max_iterations": 2000},
@@ -40,7 +40,7 @@ VARIANTS = {
 TIGHT = {"convergence_tolerance": 1e-7, "max_iterations": 3000}
 
 
-def pairs(n_pairs: int = 60, seed: int = 0):
+def pairs(n_pairs: int = 60, seed: int = 0, amplitude: float = DEFAULT_AMPLITUDE):
     robot = load_robot("panda")
     splits = [
         ("train", SplitSpec(count=12, seed=1001)),
@@ -54,7 +54,7 @@ def pairs(n_pairs: int = 60, seed: int = 0):
             problems += [Problem(robot, scene, start, g.q, goal_set.region) for g in goal_set.goals]
     rng = np.random.default_rng(seed)
     picks = sorted(rng.choice(len(problems), size=min(n_pairs, len(problems)), replace=False))
-    bumps = [perturbed_line(problems[i].start, problems[i].goal, 64, 0.01, rng) for i in picks]
+    bumps = [perturbed_line(problems[i].start, problems[i].goal, 64, amplitude, rng) for i in picks]
     return [problems[i] for i in picks], bumps
 
 
@@ -78,10 +78,13 @@ def evaluate(problems, bumps, params, tight_costs=None) -> tuple[str, np.ndarray
 
 
 if __name__ == "__main__":
-    problems, bumps = pairs()
-    print(f"{len(problems)} pairs", flush=True)
+    args = sys.argv[1:]
+    amplitude = float(args.pop(args.index("--amplitude") + 1)) if "--amplitude" in args else DEFAULT_AMPLITUDE
+    args = [a for a in args if a != "--amplitude"]
+    problems, bumps = pairs(amplitude=amplitude)
+    print(f"{len(problems)} pairs, bump amplitude {amplitude} rad", flush=True)
     _, tight = evaluate(problems, bumps, TIGHT)
-    only = sys.argv[1:]
+    only = args
     for name, params in VARIANTS.items():
         if only and not any(o in name for o in only):
             continue

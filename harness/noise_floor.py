@@ -8,7 +8,8 @@ final cost, |U' - U| / U in percent: median, 90th percentile and the largest, in
 ``leaderboard.json`` → ``dataset.noise_floor_pct`` (and leaderboard.md, the report).
 
 The bump: every interior waypoint ξ[t] moves by δ sin(π τ_t) u, τ_t = t / (T - 1), with u a unit
-vector in joint space drawn per pair and δ = ``amplitude`` (default 0.01 rad), so the endpoints stay
+vector in joint space drawn per pair and δ = ``amplitude`` (default 0.05 rad, about 3°, small against
+the 1-2 rad the joints travel between start and goal), so the endpoints stay
 and the bump is as smooth as the prior likes. Pairs are drawn without replacement from every
 collision-free run of the experience with ``SeedSequence([seed, 0x4E4F495345])``; the re-runs go
 through the same store and executor as the experience, so they are cached like any run.
@@ -22,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 DEFAULT_PAIRS = 60
-DEFAULT_AMPLITUDE = 0.01
+DEFAULT_AMPLITUDE = 0.05
 _STREAM = 0x4E4F495345  # "NOISE": keeps this draw apart from every other use of the suite's seed
 
 

@@ -63,20 +63,24 @@ class Chomp(Optimizer):
         Measured (same runs): MoveIt's 0.2 makes every grasp pay for the table under the hand, so
         goal costs spread only 14 % per situation (43 % at 0.1); 0.05 leaves more results in
         collision (95 % free against 98 %).
-    max_iterations : int, default=200
-        Update budget (docs/design.md §8 "up to 200 iterations"; MoveIt ``ChompParameters``: 50,
-        panda ``chomp_planning.yaml``: 500). Runs from straight lines need 27 (median), 65 (90th
-        percentile), 194 (max of 217).
+    max_iterations : int, default=1000
+        Update budget (MoveIt ``ChompParameters``: 50, panda ``chomp_planning.yaml``: 500). At the
+        default tolerance runs from straight lines need 124 (median), 219 (90th percentile), 545
+        (99th) and at most 602 of 169 runs (20 sampled situations, every kept goal; see
+        ``benchmarks/noise_floor_defaults.py``), so the budget only stops runs that would not
+        converge.
     joint_update_limit : float, default=0.1
         Largest change of any joint at any waypoint in one update, rad (MoveIt: 0.1). The whole
         update is scaled down to respect it (MoveIt scales each joint's column; one common scale
         keeps the Goal Set CHOMP step in the constraint's tangent space).
     n_waypoints : int, default=64
         T, rows of the trajectory including start and goal (docs/design.md §8).
-    convergence_tolerance : float, default=1e-3
+    convergence_tolerance : float, default=1e-5
         Stop when |U_k - U_{k-1}| <= tol |U_{k-1}| (and, for Goal Set CHOMP, |h| <= 1e-3).
-        Measured: final costs are then 2.6 % (median) above those at 1e-5, and choosing the best
-        goal by them loses 0.2 % in the converged costs.
+        Measured on 60 sampled (situation, goal) pairs (``python benchmarks/noise_floor_defaults.py``):
+        final costs lie a median 0.022 % (90th percentile 0.058 %) above those of a run to 1e-7;
+        at the earlier default 1e-3 they lay 1.5 % (3.6 %) above, as large as the differences a
+        leaderboard has to resolve, and 1e-4 leaves 0.19 % (0.39 %).
     learning_rate_decay : float, default=0.5
         Factor applied to the learning rate whenever U rises (the η_t of paper eq. 2 growing):
         without it runs that overshoot between obstacles oscillate until the budget (21 of 217
@@ -127,10 +131,10 @@ class Chomp(Optimizer):
         smoothness_cost_weight: float = 0.003,
         obstacle_cost_weight: float = 1.0,
         collision_clearance: float = 0.1,
-        max_iterations: int = 200,
+        max_iterations: int = 1000,
         joint_update_limit: float = 0.1,
         n_waypoints: int = 64,
-        convergence_tolerance: float = 1e-3,
+        convergence_tolerance: float = 1e-5,
         learning_rate_decay: float = 0.5,
         include_target: bool = True,
         target_approach_fraction: float = 0.2,
