@@ -24,6 +24,7 @@ LAZY_COMMANDS = {
     "merge": ("harness.shards", "merge_command"),
     "export": ("harness.interop.cli", "export_group"),
     "import": ("harness.interop.cli", "import_group"),
+    "history": ("harness.history", "history_command"),
 }
 
 
