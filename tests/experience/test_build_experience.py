@@ -8,11 +8,14 @@ import random
 
 import numpy as np
 import pandas as pd
+import pytest
 import workload
 
 from harness.executors import make_executor
 from harness.experience import build_experience, execute_run, make_spec
 from harness.store import RUN_COLUMNS, Store
+
+from tests.experience.dask_cluster import needs_dask
 
 OUTCOME = ["run_key", "situation_id", "yaw_index", "goal_q", "cost", "cost_prior", "cost_obstacle", "status",
            "iterations", "collision_free", "checksum", "error"]
@@ -44,18 +47,18 @@ def test_table_has_one_row_per_spec_in_order_and_the_rerun_is_all_cached(fake_pl
     assert (summary3.optimizer_runs, summary3.cached_runs) == (8, 0) and fake_plugins.calls() == 16
 
 
-def test_serial_process_and_dask_give_bit_identical_tables_in_any_order(fake_plugins, tmp_path):
+@pytest.mark.parametrize("kind,workers", [("process", 1), ("process", 2), pytest.param("dask", 2, marks=needs_dask)])
+def test_serial_process_and_dask_give_bit_identical_tables_in_any_order(fake_plugins, tmp_path, kind, workers):
     specs = workload.specs(fake_plugins.plugins, n_situations=3, n_goals=4, noise=0.05)
     reference, _ = _build(specs, tmp_path / "serial")
-    for kind, workers in (("process", 1), ("process", 2), ("dask", 2)):
-        shuffled = specs[:]
-        random.Random(workers).shuffle(shuffled)
-        table, summary = _build(shuffled, tmp_path / f"{kind}{workers}", kind, workers)
-        assert summary.optimizer_runs == len(specs)
-        table = table.set_index("run_key").loc[reference["run_key"]].reset_index()
-        # costs, final goals and the artifacts' bytes (checksums) agree exactly
-        pd.testing.assert_frame_equal(table[OUTCOME], reference[OUTCOME], check_exact=True)
-    with Store.open(tmp_path / "serial") as a, Store.open(tmp_path / "dask2") as b:
+    shuffled = specs[:]
+    random.Random(workers).shuffle(shuffled)
+    table, summary = _build(shuffled, tmp_path / f"{kind}{workers}", kind, workers)
+    assert summary.optimizer_runs == len(specs)
+    table = table.set_index("run_key").loc[reference["run_key"]].reset_index()
+    # costs, final goals and the artifacts' bytes (checksums) agree exactly
+    pd.testing.assert_frame_equal(table[OUTCOME], reference[OUTCOME], check_exact=True)
+    with Store.open(tmp_path / "serial") as a, Store.open(tmp_path / f"{kind}{workers}") as b:
         for key in reference["run_key"]:
             assert np.array_equal(a.load_trajectory(key), b.load_trajectory(key))
 

@@ -9,6 +9,8 @@ import pytest
 from harness.errors import BadInputError
 from harness.executors import RunFailure, make_executor
 
+from tests.experience.dask_cluster import needs_dask
+
 
 def _results(kind, items, workers=None, **kw):
     import harness_test_fakes as fakes
@@ -17,17 +19,17 @@ def _results(kind, items, workers=None, **kw):
         return {item["value"]: result for item, result in ex.run(fakes.task, items, timeout_s=60, **kw)}
 
 
-def test_every_executor_gives_identical_results_in_any_order(fake_site):
+@pytest.mark.parametrize("kind,workers", [("process", 1), ("process", 2), pytest.param("dask", 2, marks=needs_dask)])
+def test_every_executor_gives_identical_results_in_any_order(fake_site, kind, workers):
     items = [{"value": v} for v in range(24)]
     reference = _results("serial", items)
-    for kind, workers in (("process", 1), ("process", 2), ("dask", 2)):
-        shuffled = items[:]
-        random.Random(workers).shuffle(shuffled)
-        got = _results(kind, shuffled, workers)
-        assert {v: r["digest"] for v, r in got.items()} == {v: r["digest"] for v, r in reference.items()}
-        # workers are single-threaded and reused across items (warm-up once per worker)
-        assert {r["threads"] for r in got.values()} == {"1"}
-        assert len({r["pid"] for r in got.values()}) <= workers
+    shuffled = items[:]
+    random.Random(workers).shuffle(shuffled)
+    got = _results(kind, shuffled, workers)
+    assert {v: r["digest"] for v, r in got.items()} == {v: r["digest"] for v, r in reference.items()}
+    # workers are single-threaded and reused across items (warm-up once per worker)
+    assert {r["threads"] for r in got.values()} == {"1"}
+    assert len({r["pid"] for r in got.values()}) <= workers
 
 
 def test_items_are_consumed_lazily_within_the_window(fake_site):
