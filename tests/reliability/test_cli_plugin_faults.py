@@ -44,7 +44,7 @@ experiments: [{{name: main, train: train, test: test}}]
 methods: {methods}
 report: {{bootstrap: 50}}
 """
-GOAL_METHODS = ["random", "oracle", "shortest_distance", "linear_regression", "pick_failed"]
+GOAL_METHODS = ["random_draw", "oracle", "shortest_distance", "linear_regression", "pick_failed"]  # each picks a goal
 
 
 def _env(tmp: Path) -> dict:
