@@ -12,7 +12,7 @@ from harness import hookimpl
 from harness.errors import DuplicatePluginError, UnknownPluginError
 from harness.plugins import PluginManager, get_plugin_manager
 
-from tests.conftest import REPO, run_harness
+from tests.helpers import REPO, run_harness
 
 BUILTIN_LEARNERS = {"svm", "ioc", "linear_regression", "gaussian_process", "neural_net", "ranking",
                     "random", "nearest_neighbour", "nearest_neighbour_goal", "oracle",

@@ -10,7 +10,7 @@ from harness.errors import SuiteError
 from harness.plugins import PluginManager
 from harness.suite import load_suite
 
-from tests.conftest import run_harness
+from tests.helpers import run_harness
 
 GOOD = textwrap.dedent(
     """\

@@ -12,7 +12,7 @@ from harness.errors import BadInputError
 from harness.shards import MergeError, Shard, in_shard, merge_caches, parse_shard
 from harness.store import STORE_SCHEMA, Store
 
-from tests.conftest import run_harness
+from tests.helpers import run_harness
 
 # smoke.yaml, smaller: a few situations, learners and baselines (one that re-runs the optimizer)
 SUITE = """\

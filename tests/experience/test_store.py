@@ -10,26 +10,13 @@ import numpy as np
 import pytest
 
 from harness.store import (
-    RUN_COLUMNS,
     STORE_SCHEMA,
     Store,
     StoreError,
     default_cache_dir,
     trajectory_npz_bytes,
 )
-
-
-def make_row(key: str, status: str = "converged", cost: float = 1.5) -> dict:
-    row = {c: "" for c in RUN_COLUMNS}
-    row.update(run_key=key, situation_id="train/0", situation_key="s" * 64, split="train", yaw_index=3,
-               yaw=0.5, final_yaw=0.6, goal_q="[0.0, 1.0]", cost=cost, cost_prior=1.0, cost_obstacle=cost - 1.0,
-               status=status, iterations=12, wall_s=0.01, collision_free=True, error="", optimizer="fake",
-               optimizer_version="1", init="straight_line")
-    return row
-
-
-def key(i: int) -> str:
-    return hashlib.sha256(str(i).encode()).hexdigest()
+from tests.helpers import key, make_row
 
 
 def test_row_and_trajectory_round_trip(tmp_path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
-from feature_world import BOTTLE, TABLE, hand_goal_set
+from tests.features.feature_world import BOTTLE, TABLE, hand_goal_set
 
 from harness.api import Feature
 from harness.errors import BadInputError

@@ -4,7 +4,7 @@ import importlib.metadata
 
 import numpy as np
 import pytest
-from feature_world import BOTTLE, FAR_TABLE, TABLE, hand_goal_set, make_context
+from tests.features.feature_world import BOTTLE, FAR_TABLE, TABLE, hand_goal_set, make_context
 
 from harness.errors import BadInputError
 from harness.plugins import PluginManager

@@ -5,7 +5,7 @@ import json
 import pandas as pd
 import pytest
 
-from tests.conftest import REPO, run_harness
+from tests.helpers import REPO, run_harness
 
 LEARNERS = ["svm", "ioc", "linear_regression", "gaussian_process", "neural_net", "ranking"]
 BASELINES = ["random", "nearest_neighbour", "nearest_neighbour_goal", "oracle", "shortest_distance",

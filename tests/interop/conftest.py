@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import REPO, run_harness
+from tests.helpers import REPO, run_harness
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,7 @@ import yaml
 
 from harness.errors import BadInputError
 from harness.interop.robometrics import PROBLEM_KEYS, situations_from_problems
-from tests.conftest import run_harness
+from tests.helpers import run_harness
 
 pytestmark = pytest.mark.slow  # uses the shared smoke run
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from .helpers import make_linear_tables, make_outlier_tables
+from tests.learners.helpers import make_linear_tables, make_outlier_tables
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from harness_plugins.learners.neural_net import NeuralNet
 from harness_plugins.learners.ranking import RankingLearner
 from harness_plugins.learners.svm import SvmLearner
 
-from .helpers import evaluate
+from tests.learners.helpers import evaluate
 
 VARIANTS = ("vanilla", "data_efficient")
 

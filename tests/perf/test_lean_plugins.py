@@ -15,7 +15,7 @@ import pytest
 from harness.errors import DuplicatePluginError, UnknownPluginError
 from harness.plugins import ENTRY_POINT_GROUP, KINDS, NAME_GROUPS, PluginManager
 
-from tests.conftest import REPO
+from tests.helpers import REPO
 
 
 def _own_entry_points(group: str):

@@ -12,6 +12,8 @@ import sys
 
 import pytest
 
+from tests.helpers import leaderboard_results
+
 pytestmark = pytest.mark.slow  # three tiny `harness run`s
 
 BLOCK = """\
@@ -72,9 +74,7 @@ def _run(fake_plugins, tmp_path, name: str, text: str) -> dict:
     return json.loads((tmp_path / name / "leaderboard.json").read_text())
 
 
-def _results(board: dict) -> list:
-    return [[{k: v for k, v in r.items() if not k.endswith(("_s", "_ms"))} for r in e["rows"]]
-            for e in board["experiments"]]
+_results = leaderboard_results  # the leaderboard without its timings
 
 
 def test_key_order_does_not_change_cache_keys_and_a_parameter_does(fake_plugins, tmp_path):

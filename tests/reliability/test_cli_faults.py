@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from harness.store import STORE_SCHEMA, Store
+from tests.helpers import leaderboard_results
 
 pytestmark = pytest.mark.slow
 
@@ -91,10 +92,7 @@ def test_interrupted_harness_run_then_the_same_command_recomputes_only_what_is_m
             store.load_trajectory(key)
 
 
-def _results(board: dict) -> list:
-    """The leaderboard's numbers without its timings (fit_s, choose_ms)."""
-    return [[{k: v for k, v in row.items() if not k.endswith(("_s", "_ms"))} for row in exp["rows"]]
-            for exp in board["experiments"]]
+_results = leaderboard_results  # the leaderboard without its timings (fit_s, choose_ms)
 
 
 def test_two_harness_runs_on_one_cache_at_once(fake_plugins, tmp_path):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import pickle
-import sys
 import zipfile
 from pathlib import Path
 
@@ -12,9 +11,7 @@ import numpy as np
 import pytest
 
 from harness.store import STORE_SCHEMA, Store, StoreError, trajectory_npz_bytes
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experience"))
-from test_store import key, make_row
+from tests.helpers import key, make_row
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Fixtures for the report tests; the synthetic builders live in report_synthetic.py."""
+"""Fixtures for the report tests; the synthetic builders live in tests/helpers.py."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 
 from harness.evaluation import evaluate_experiment
 
-from report_synthetic import METHODS, goal_table, synthetic_runner
+from tests.helpers import METHODS, goal_table, synthetic_runner
 
 
 @pytest.fixture(scope="session")

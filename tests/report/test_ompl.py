@@ -20,7 +20,7 @@ from harness.api import STATUSES
 from harness.report import write_outputs
 from harness.report.explore import ReportData
 
-from report_synthetic import make_suite, runs_table
+from tests.helpers import make_suite, runs_table
 
 NUM = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 INT = r"[-+]?\d+"

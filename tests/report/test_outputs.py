@@ -15,7 +15,7 @@ import harness
 from harness.report import write_outputs
 from harness.report.leaderboard import validate_leaderboard
 
-from report_synthetic import make_suite, runs_table
+from tests.helpers import make_suite, runs_table
 
 SCHEMA = Path(harness.__file__).parent / "schemas" / "leaderboard.schema.json"
 DATASET = {"situations": {"train": 12, "validation": 6, "test": 8}, "optimizer_runs": 208, "cached_runs": 8,

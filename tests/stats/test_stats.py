@@ -11,7 +11,7 @@ from scipy.stats import wilcoxon
 from harness import stats
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
-from .synthetic import base_losses, experiment, keys, replicated, shifted_losses
+from tests.stats.synthetic import base_losses, experiment, keys, replicated, shifted_losses
 
 N = 30
 

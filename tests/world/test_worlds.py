@@ -10,6 +10,7 @@ from harness.executors import Executor, RunFailure, SerialExecutor, make_executo
 from harness.suite import load_suite
 from harness.worlds import MAX_REDRAWS, build_world, build_worlds
 from harness.world.robot import load_robot
+from tests.helpers import write_suite
 
 # min_goals 6 of 8 with clutter close to the bottle: several situations need redraws (one needs 12)
 SUITE = """
@@ -63,9 +64,7 @@ class FailingOne(Recording):
 
 
 def _suite(tmp_path, text, name="suite.yaml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return load_suite(path)
+    return load_suite(write_suite(tmp_path, text, name))
 
 
 @pytest.fixture(scope="module")
