@@ -52,6 +52,9 @@ if TYPE_CHECKING:  # the world model is imported lazily: pinocchio is slow to im
 
 STATUSES = ("converged", "max_iterations", "diverged", "error", "crashed", "timeout", "collision")
 FAILED_STATUSES = frozenset({"diverged", "error", "crashed", "timeout", "collision"})
+# A colliding result is an outcome the benchmark scores (as the situation's worst collision-free
+# goal), not a failure of the harness: only these statuses make `harness run` exit 3.
+RUN_ERROR_STATUSES = FAILED_STATUSES - {"collision"}
 
 # --------------------------------------------------------------------------------------------
 # Table columns

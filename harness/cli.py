@@ -189,7 +189,10 @@ def _failure_lines(board: dict) -> list[str]:
                 label = row["method"] + (f" ({row['variant']})" if row.get("variant") else "")
                 why = str(row["error"]).strip().splitlines()[-1] if str(row["error"]).strip() else "failed"
                 lines.append(f"method {label} failed in experiment {exp['name']!r}: {why}; its row has no scores")
-    failures = (board.get("dataset") or {}).get("failures") or {}
+    from harness.api import RUN_ERROR_STATUSES
+
+    failures = {k: v for k, v in ((board.get("dataset") or {}).get("failures") or {}).items()
+                if k in RUN_ERROR_STATUSES}
     n_runs = sum(int(v) for v in failures.values())
     if n_runs:
         kinds = ", ".join(f"{k} {v}" for k, v in sorted(failures.items()))

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
+from harness.api import RUN_ERROR_STATUSES, GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
 from harness.errors import BadInputError
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.suite import Suite, load_suite
@@ -103,7 +103,8 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             from harness.shards import write_shard_summary
 
             done = write_shard_summary(out, suite, shard, [rep.summary for rep in reps])
-            return RunResult(exit_code=3 if done["failures"] else 0, out_dir=out, shard=done)
+            shard_errors = sum(v for k, v in done["failures"].items() if k in RUN_ERROR_STATUSES)
+            return RunResult(exit_code=3 if shard_errors else 0, out_dir=out, shard=done)
         first = reps[0]
         experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
         images = None
@@ -139,7 +140,8 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     table = _stack([rep.table for rep in reps])
     leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
                                 figures=suite.report.figures, extra_images=images, report_data=report_data)
-    failed = sum(failures.values()) + sum(m.error is not None for e in experiments for m in e.methods)
+    failed = (sum(v for k, v in failures.items() if k in RUN_ERROR_STATUSES)
+              + sum(m.error is not None for e in experiments for m in e.methods))
     return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
 
 
