@@ -81,10 +81,11 @@ class StartSpec(Strict):
 
 class TargetSpec(Strict):
     """The bottle: a vertical cylinder standing on the table; its centre's x and y are drawn
-    uniformly from the ranges."""
+    uniformly from the ranges. The default region is where the Panda reaches at least 75 % of a
+    ring of 16 side grasps on an empty table (``python tools/reachability_map.py``; docs/design.md §13)."""
 
-    x: tuple[float, float] = (0.45, 0.65)
-    y: tuple[float, float] = (-0.2, 0.2)
+    x: tuple[float, float] = (0.40, 0.52)
+    y: tuple[float, float] = (-0.25, 0.25)
     radius: float = Field(0.03, gt=0.0, le=0.1)
     height: float = Field(0.2, gt=0.0, le=0.5)
 
@@ -96,14 +97,21 @@ class ClutterSpec(Strict):
     """Clutter around the target: ``count`` objects (uniform integer in the range) of the given
     ``types``, footprint edge/diameter in ``size``, height in ``height``, centres at a horizontal
     distance ``distance`` from the target's axis, at least ``min_clearance`` from the target and
-    from each other, and inside the table top."""
+    from each other, and inside the table top.
+
+    The defaults come from the hand's geometry (docs/design.md §13): in the
+    grasp frame the Panda's hand spans 0.04-0.13 m behind the grasp point and ±0.10 m across, its
+    last link reaches 0.16 m back, so an object beside the bottle (centre 0.10-0.30 m from its
+    axis) blocks the grasps that face it or puts itself in their wrist's and forearm's way, while
+    the grasps from the other sides stay free, as the paper's boxes beside the bottle do; objects
+    at least 0.1 m tall reach the hand's height (its lower edge is 0.07 m above the table)."""
 
     count: tuple[int, int] = (1, 3)
     types: list[Literal["box", "cylinder"]] = Field(default_factory=lambda: ["box", "cylinder"], min_length=1)
     size: tuple[float, float] = (0.04, 0.1)
-    height: tuple[float, float] = (0.05, 0.3)
-    distance: tuple[float, float] = (0.2, 0.45)
-    min_clearance: float = Field(0.03, ge=0.0)
+    height: tuple[float, float] = (0.1, 0.3)
+    distance: tuple[float, float] = (0.1, 0.3)
+    min_clearance: float = Field(0.02, ge=0.0)
 
     _count = field_validator("count")(_range(lo_min=0))
     _size = field_validator("size")(_range(lo_min=1e-3))
