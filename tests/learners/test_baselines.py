@@ -99,7 +99,7 @@ def test_random_is_the_uniform_distribution_over_the_same_candidates(tables):
 def test_random_falls_back_to_all_goals_when_none_is_clear(tables):
     train, test = tables
     rows = situations(test)[0]
-    frame = rows.frame.assign(goal_obstacle_cost=0.5)
+    frame = rows.frame.assign(goal_obstacle_cost=0.5, raw_goal_obstacle_cost=0.5)
     crowded = GoalTable(frame, rows.feature_columns)
     method = RandomDraw().fit(train)
     assert {method.choose(crowded, np.random.default_rng(k)).row for k in range(300)} == set(range(len(frame)))

@@ -175,7 +175,8 @@ def test_report_html_is_self_contained(written):
     parser.feed(text)
     external = [r for r in parser.refs if not (r[2].startswith("data:") or r[2].startswith("#"))]
     assert external == []
-    assert "link" not in parser.tags and "script" not in parser.tags and "iframe" not in parser.tags
+    # an inline <script> (the issue-18 report browser) is self-contained; one with src= is caught above
+    assert "link" not in parser.tags and "iframe" not in parser.tags
     assert "url(" not in text  # no CSS-loaded resources either
     assert parser.imgs == len(list((out / "figures").iterdir()))
     assert "name: synthetic" in text  # the suite that produced it
