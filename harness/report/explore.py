@@ -130,7 +130,9 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
                 key = str(r["run_key"] or "")
                 if key and key not in trajectories:
                     try:
-                        trajectories[key] = np.round(subsample(store.load_trajectory(key)), DIGITS).tolist()
+                        traj = subsample(store.load_trajectory(key))
+                        # a diverged run's trajectory may hold NaN: nothing to animate
+                        trajectories[key] = np.round(traj, DIGITS).tolist() if np.isfinite(traj).all() else None
                     except Exception as exc:  # noqa: BLE001 - a missing trajectory only hides its animation
                         log.info("report: no trajectory for run %s (%s)", key[:12], exc)
                         trajectories[key] = None

@@ -1,6 +1,16 @@
 """``report.html``: one self-contained page (docs/design.md §6) — tables, the figures embedded as base64
 PNG, the suite that produced it and the versions of everything involved. No external resource is
-referenced, so the file can be mailed, archived or opened offline."""
+referenced, so the file can be mailed, archived or opened offline.
+
+Issue 18 item 4 makes it a page to explore, with the script ``assets/report.js`` inlined: the
+leaderboard tables sort by any column, and (given ``explore`` data,
+:func:`harness.report.explore.collect_report_data`) a per-situation browser shows each test
+situation's goals by cost, every method's choice and loss, the render of the situation where the
+report made one, and an animated 3-D view of the chosen trajectory (the robot's collision spheres
+placed by forward kinematics in the page, the robot on a drawn mount, drawn on a 2-D canvas).
+
+A figure is added to the page by adding its PNG to ``images`` (``figures.py``); its caption comes
+from :data:`CAPTIONS` or :func:`caption`."""
 
 from __future__ import annotations
 
@@ -8,7 +18,7 @@ import base64
 import html
 import json
 import platform
-from importlib import metadata
+from importlib import metadata, resources
 from typing import Any, Mapping, Sequence
 
 from harness.evaluation import ExperimentResult
@@ -56,6 +66,11 @@ td.l,th.l{text-align:left}tr.baseline td{color:#555}
 figure{margin:1.2rem 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;font-size:.9rem}
 pre{background:#f7f7f7;border:1px solid #ddd;padding:.8rem;overflow:auto;font-size:.85rem}
 .note{color:#8a5a00}
+table.sortable th{cursor:pointer;user-select:none}table.sortable th[aria-sort=ascending]::after{content:" ▲"}
+table.sortable th[aria-sort=descending]::after{content:" ▼"}
+.explore{display:grid;grid-template-columns:minmax(0,1fr) minmax(0,1fr);gap:1rem;align-items:start}
+.explore canvas{width:100%;border:1px solid #ccc;cursor:grab}.explore img{max-width:100%;border:1px solid #ddd}
+.controls select{margin:0 .8rem .4rem .2rem;max-width:22rem}
 """
 
 
@@ -77,10 +92,16 @@ def _num(value: Any, digits: int = 2) -> str:
     return "–" if value is None else f"{value:.{digits}f}" if isinstance(value, float) else _e(value)
 
 
+def _v(value: Any) -> str:
+    """The ``data-v`` sort key of a numeric cell (empty for none)."""
+    return "" if not isinstance(value, (int, float)) or isinstance(value, bool) else repr(float(value))
+
+
 def _rows_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    head = ("<tr><th>group</th><th class='l'>method</th><th class='l'>variant</th><th>loss over min % (mean)</th>"
-            "<th>median</th><th>95 % CI</th><th>best goal</th><th>collision free</th><th>n</th><th>failed</th>"
-            "<th>excluded</th><th class='l'>hyper-parameters</th><th>fit s</th><th>choose ms</th></tr>")
+    head = ("<thead><tr><th>group</th><th class='l'>method</th><th class='l'>variant</th>"
+            "<th>loss over min % (mean)</th><th>median</th><th>95 % CI</th><th>best goal</th><th>collision free</th>"
+            "<th>n</th><th>failed</th><th>excluded</th><th class='l'>hyper-parameters</th><th>fit s</th>"
+            "<th>choose ms</th></tr></thead>")
     body = []
     for r in rows:
         loss = r["loss_over_min_pct"]
@@ -90,14 +111,44 @@ def _rows_table(rows: Sequence[Mapping[str, Any]]) -> str:
         body.append(
             f"<tr{cls}><td>{_num(r.get('rank_group'))}</td><td class='l'>{_e(r['method'])}</td>"
             f"<td class='l'>{_e(r['variant'] or '–')}</td>"
-            f"<td>{_num(loss['mean'])}</td><td>{_num(loss['median'])}</td>"
-            f"<td>{'–' if not ci else f'[{ci[0]:.2f}, {ci[1]:.2f}]'}</td>"
-            f"<td>{_num(r['best_goal_rate'])}</td><td>{_num(r['collision_free_rate'])}</td>"
+            f"<td data-v='{_v(loss['mean'])}'>{_num(loss['mean'])}</td>"
+            f"<td data-v='{_v(loss['median'])}'>{_num(loss['median'])}</td>"
+            f"<td data-v='{_v(ci[0] if ci else None)}'>{'–' if not ci else f'[{ci[0]:.2f}, {ci[1]:.2f}]'}</td>"
+            f"<td data-v='{_v(r['best_goal_rate'])}'>{_num(r['best_goal_rate'])}</td>"
+            f"<td data-v='{_v(r['collision_free_rate'])}'>{_num(r['collision_free_rate'])}</td>"
             f"<td>{r['n_test_situations']}</td><td>{r.get('failed_choices', 0)}</td>"
             f"<td>{r.get('excluded_situations', 0)}</td><td class='l'>{_e(hp)}</td>"
             f"<td>{_num(r['fit_s'], 3)}</td><td>{_num(r['choose_ms'], 3)}</td></tr>"
         )
-    return f"<table>{head}{''.join(body)}</table>"
+    return f"<table class='sortable'>{head}<tbody>{''.join(body)}</tbody></table>"
+
+
+def _script() -> str:
+    return resources.files("harness.report").joinpath("assets", "report.js").read_text("utf-8")
+
+
+def _json_for_script(data: Any) -> str:
+    """JSON safe inside ``<script>``: no ``</`` can end the element early."""
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def _explorer(explore: Mapping[str, Any] | None) -> str:
+    if not explore or not any(e["situations"] for e in explore.get("experiments", [])):
+        return ""
+    return f"""<h2 id='situations'>Test situations</h2>
+<p>Each test situation: its goals by final cost, every method's choice and loss, and the chosen trajectory
+animated in 3-D (the robot's collision spheres, on its mount beside the table; the blue line is the path of the
+hand). Tables sort by a click on a column.</p>
+<div class='controls'>experiment <select id='explore-experiment'></select> situation
+<select id='explore-situation'></select> trajectory of <select id='explore-method'></select></div>
+<div class='explore'><div><canvas id='explore-canvas' width='640' height='480'></canvas>
+<p id='explore-caption' class='meta'></p><div id='explore-render'></div></div>
+<div><h3>Goals by final cost</h3><table id='explore-goals' class='sortable'><thead><tr><th>rank</th><th>goal (yaw index)
+</th><th>yaw °</th><th>final cost</th><th class='l'>status</th></tr></thead><tbody></tbody></table>
+<h3>Choices</h3><table id='explore-choices' class='sortable'><thead><tr><th class='l'>method</th>
+<th class='l'>choice</th><th>loss over min %</th><th>final cost</th><th class='l'>status</th><th>trajectory</th></tr>
+</thead><tbody></tbody></table></div></div>
+<script type='application/json' id='explore-data'>{_json_for_script(explore)}</script>"""
 
 
 def _curves(result: ExperimentResult) -> str:
@@ -162,11 +213,13 @@ def render_html(board: Mapping[str, Any], experiments: Sequence[ExperimentResult
 the best final cost over every goal of the situation; lower is better. Rows are sorted by the mean.</p>
 {''.join(f"<p class='note'>{_e(n)}</p>" for n in notes)}
 {''.join(sections)}
+{_explorer(explore)}
 <h2>Figures</h2>
 {''.join(figures) if figures else '<p>No figure: this suite produces none of their data.</p>'}
 <h2>Suite</h2>
 <pre>{_e(suite_yaml)}</pre>
 <h2>Versions</h2>
 <table>{vers}</table>
+<script>{_script()}</script>
 </body></html>
 """
