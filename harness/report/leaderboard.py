@@ -339,8 +339,11 @@ def noise_floor_line(ds: Mapping[str, Any]) -> str | None:
     nf = ds.get("noise_floor_pct")
     if not isinstance(nf, Mapping):
         return None
+    def g(v: Any) -> str:
+        return f"{v:.3g}" if isinstance(v, (int, float)) else "–"
+
     return (f"Optimizer noise floor (relative final-cost difference from a perturbed start, %): median "
-            f"{_fmt(nf.get('median'))}, 90th percentile {_fmt(nf.get('p90'))}, over {nf.get('n', '–')} "
+            f"{g(nf.get('median'))}, 90th percentile {g(nf.get('p90'))}, over {nf.get('n', '–')} "
             "re-solved (situation, goal) pairs — paired differences below it are optimizer noise.")
 
 

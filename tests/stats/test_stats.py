@@ -121,7 +121,7 @@ def test_noise_floor_is_shown_beside_the_table_when_present():
     board = build_leaderboard("s", [exp], {"situations": {"test": N},
                                            "noise_floor_pct": {"median": 0.31, "p90": 1.2, "n": 64}},
                               n_boot=0, seed=0, created="2026-01-01T00:00:00Z", git="test")
-    assert "noise floor" in leaderboard_markdown(board) and "median 0.31, 90th percentile 1.20" in leaderboard_markdown(board)
+    assert "noise floor" in leaderboard_markdown(board) and "median 0.31, 90th percentile 1.2," in leaderboard_markdown(board)
     assert "noise floor" not in leaderboard_markdown(_board(exp))
 
 
