@@ -32,6 +32,17 @@ from numba import njit
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _to_local(R, c, b, p0, p1, p2):
+    """(p - c[b]) in the frame of primitive ``b``: R[b]ᵀ (p - c[b])."""
+    x = p0 - c[b, 0]
+    y = p1 - c[b, 1]
+    z = p2 - c[b, 2]
+    return (R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z,
+            R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z,
+            R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def box_sdf(R, c, half, b, p0, p1, p2):
     """Exact SDF of box ``b`` at (p0, p1, p2) and its world gradient: (d, g0, g1, g2).
 
@@ -46,12 +57,7 @@ def box_sdf(R, c, half, b, p0, p1, p2):
     p0, p1, p2 : float
         The world point.
     """
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
-    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
-    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
+    l0, l1, l2 = _to_local(R, c, b, p0, p1, p2)
     s0 = 1.0 if l0 >= 0.0 else -1.0
     s1 = 1.0 if l1 >= 0.0 else -1.0
     s2 = 1.0 if l2 >= 0.0 else -1.0
@@ -93,12 +99,7 @@ def cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
     radial direction is undefined; local +x is used (any horizontal unit vector is a subgradient).
     Returns (d, g0, g1, g2).
     """
-    x = p0 - c[b, 0]
-    y = p1 - c[b, 1]
-    z = p2 - c[b, 2]
-    l0 = R[b, 0, 0] * x + R[b, 1, 0] * y + R[b, 2, 0] * z
-    l1 = R[b, 0, 1] * x + R[b, 1, 1] * y + R[b, 2, 1] * z
-    l2 = R[b, 0, 2] * x + R[b, 1, 2] * y + R[b, 2, 2] * z
+    l0, l1, l2 = _to_local(R, c, b, p0, p1, p2)
     rho = np.sqrt(l0 * l0 + l1 * l1)
     if rho > 1e-12:
         u0 = l0 / rho
