@@ -92,20 +92,28 @@ class RobotGeometry:
         frames = [robot.model.frames[robot.model.getFrameId(l)] for l in self.links]
         self._link_joint = np.array([f.parentJoint - 1 for f in frames])   # -1: fixed to the base
         self._link_place = np.stack([f.placement.homogeneous for f in frames])
-        self.motion_bound = self._motion_bound()
+        self.motion_bound = self._motion_bound(self.sphere_link, self.sphere_local)
+        # one ball per link around its grown spheres: the self-collision cull's first, coarse level
+        self.link_ball_local = np.array([self.sphere_local[self.sphere_link == k].mean(axis=0)
+                                         for k in range(len(self.links))])
+        self.link_ball_radius = np.array([
+            np.max(np.linalg.norm(self.sphere_local[self.sphere_link == k] - self.link_ball_local[k], axis=1)
+                   + self.sphere_bound[self.sphere_link == k]) for k in range(len(self.links))])
+        self.link_ball_motion = self._motion_bound(np.arange(len(self.links)), self.link_ball_local)
 
-    def _motion_bound(self) -> np.ndarray:
-        """(n, S) ρ[k, s], an upper bound on the distance of broad-phase sphere s's centre from
-        joint k's origin in any configuration (0 where joint k does not move it).
+    def _motion_bound(self, link, local) -> np.ndarray:
+        """(n, P) ρ[k, p], an upper bound on the distance of point p (``local`` (P,3) in the frame of
+        collision link ``link`` (P,)) from joint k's origin in any configuration (0 where joint k
+        does not move it).
 
-        Along a straight joint-space segment Δq the centre's path is at most Σ_k |Δq_k| ρ[k, s]
+        Along a straight joint-space segment Δq the point's path is at most Σ_k |Δq_k| ρ[k, p]
         long (ẋ = Σ_k q̇_k ω_k × (x - o_k)); the bound is the triangle inequality over the chain's
-        fixed offsets from joint k down to the sphere's link."""
+        fixed offsets from joint k down to the point's link."""
         ch = self.robot.chain
-        place = self._link_place[self.sphere_link]
-        in_joint = np.einsum("sij,sj->si", place[:, :3, :3], self.sphere_local) + place[:, :3, 3]
-        rho = np.zeros((len(ch.parent), len(self.sphere_link)))
-        for s, j in enumerate(self._link_joint[self.sphere_link]):
+        place = self._link_place[link]
+        in_joint = np.einsum("sij,sj->si", place[:, :3, :3], local) + place[:, :3, 3]
+        rho = np.zeros((len(ch.parent), len(link)))
+        for s, j in enumerate(self._link_joint[link]):
             reach = float(np.linalg.norm(in_joint[s]))
             k = int(j)
             while k >= 0:
@@ -200,6 +208,12 @@ class CollisionChecker:
                                       for a, b in self._pairs], dtype=float).reshape(len(self._pairs), -1)
         rho = g.motion_bound
         self._sphere_pair_reach = self._pair_joints[self._owner] * (rho[:, self._si] + rho[:, self._sj]).T
+        self._pair_index = np.array(self._pairs, dtype=int).reshape(-1, 2)
+        self._pair_end = np.append(self._pair_start[1:], len(self._si))
+        # any point of a link's ball is at most ρ(ball centre) + ball radius from each joint's origin
+        ball_reach = g.link_ball_motion + g.link_ball_radius[None, :]
+        self._ball_pair_reach = self._pair_joints * (ball_reach[:, self._pair_index[:, 0]]
+                                                     + ball_reach[:, self._pair_index[:, 1]]).T
 
     # --------------------------------------------------------------------- broad phase
     def _prim_distances(self, points: np.ndarray) -> np.ndarray:
@@ -384,7 +398,7 @@ class CollisionChecker:
             ok[self._target][np.ix_(both, allowed_spheres)] = True
         cleared = ok.all(axis=(0, 2))                                               # (T-1,)
         if self_collision and len(self._si):
-            cleared &= self._self_pairs_cleared(traj, R, P, centers)
+            cleared &= self._self_pairs_cleared(traj, R, P, centers, cleared)
         rows, times = [], []
         last = -1
         for k in np.nonzero(~cleared)[0]:
@@ -402,21 +416,35 @@ class CollisionChecker:
             return np.zeros((0, traj.shape[1])), np.zeros(0)
         return np.vstack(rows), np.concatenate(times)
 
-    def _self_pairs_cleared(self, traj, R, P, centers) -> np.ndarray:
+    def _self_pairs_cleared(self, traj, R, P, centers, wanted) -> np.ndarray:
         """(T-1,) whether no self-collision pair can touch anywhere on each segment.
 
         First by the grown spheres as for the scene; a link pair whose grown spheres overlap
         (links next to each other at the wrist do in every configuration) is then cleared by the
         exact distance of its two hulls at the segment's ends (python-fcl), against how far any
         point of either hull can travel (a hull point lies in one of its link's grown spheres, so
-        it is at most ρ + bound from each joint's origin)."""
+        it is at most ρ + bound from each joint's origin). Before the spheres each link pair is
+        tried as two balls around its links' grown spheres. ``wanted`` (T-1,) marks the segments
+        still worth clearing (the scene test cleared them); hull distances are computed only there."""
         g = self.geometry
-        diff = centers[:, self._si] - centers[:, self._sj]
-        gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij             # (T, sphere pairs)
         dq = np.abs(np.diff(traj, axis=0))                                                  # (T-1, n)
-        pair_travel = dq @ self._sphere_pair_reach.T                                        # relative motion only
-        ok = (gap[:-1] > 0) & (gap[1:] > 0) & (gap[:-1] + gap[1:] > pair_travel)
-        ok_pairs = np.logical_and.reduceat(ok, self._pair_start, axis=1)                # (T-1, link pairs)
+        # coarse: one ball per link, relative motion only
+        balls = np.einsum("tlij,lj->tli", R, g.link_ball_local) + P                        # (T, L, 3)
+        a, b = self._pair_index[:, 0], self._pair_index[:, 1]
+        ball_gap = (np.linalg.norm(balls[:, a] - balls[:, b], axis=2)
+                    - g.link_ball_radius[a] - g.link_ball_radius[b])                        # (T, link pairs)
+        ball_travel = dq @ self._ball_pair_reach.T                                          # (T-1, link pairs)
+        ok_pairs = (ball_gap[:-1] > 0) & (ball_gap[1:] > 0) & (ball_gap[:-1] + ball_gap[1:] > ball_travel)
+        # fine: the grown spheres of the link pairs the balls do not clear
+        close = np.nonzero(~ok_pairs.all(axis=0))[0]
+        if len(close):
+            sel = np.concatenate([np.arange(self._pair_start[n], self._pair_end[n]) for n in close])
+            diff = centers[:, self._si[sel]] - centers[:, self._sj[sel]]
+            gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij[sel]
+            pair_travel = dq @ self._sphere_pair_reach[sel].T
+            ok = (gap[:-1] > 0) & (gap[1:] > 0) & (gap[:-1] + gap[1:] > pair_travel)
+            starts = np.concatenate([[0], np.cumsum([self._pair_end[n] - self._pair_start[n] for n in close])[:-1]])
+            ok_pairs[:, close] |= np.logical_and.reduceat(ok, starts, axis=1)
         doubtful = np.nonzero(~ok_pairs.all(axis=0))[0]
         if len(doubtful):
             hull_reach = g.motion_bound + g.sphere_bound[None, :]                          # (n, S)
@@ -427,8 +455,10 @@ class CollisionChecker:
                 reach_i = rel @ hull_reach[:, g.sphere_link == i]                         # (T-1, S_i)
                 reach_j = rel @ hull_reach[:, g.sphere_link == j]
                 moves = reach_i.max(axis=1) + reach_j.max(axis=1)
-                dist = np.empty(len(traj))
-                for t in range(len(traj)):
+                # hull distances only where they can still clear a segment the scene test cleared
+                todo = wanted & ~ok_pairs[:, n]
+                dist = np.full(len(traj), -np.inf)
+                for t in np.nonzero(np.append(todo, False) | np.insert(todo, 0, False))[0]:
                     g.place(R[t], P[t], (i, j))
                     dist[t] = fcl.distance(g.objects[i], g.objects[j], req, fcl.DistanceResult())
                 ok_pairs[:, n] |= (dist[:-1] > 0) & (dist[1:] > 0) & (dist[:-1] + dist[1:] > moves)

@@ -1,0 +1,82 @@
+"""The python-fcl check of a final trajectory: the full dense check against the culled one (issue 19
+item 1), on the final trajectories of Goal Set CHOMP runs in the benchmarks' cluttered scene.
+
+- ``test_check_full``: every row of ``densify(trajectory, 0.02)`` through the broad and narrow phase
+  (the plain reference: what the check did before the culling).
+- ``test_check_culled``: :meth:`CollisionChecker.trajectory_first_contact`, which densifies only the
+  segments the grown spheres cannot clear (same verdict, tested in tests/world/test_allowed_contact.py).
+
+The summary prints the speed-up and the share of a Goal Set CHOMP run the culled check takes
+(target: at most 25 %). Run with ``python -m pytest benchmarks/test_collision_check_bench.py
+--benchmark-only -q``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
+
+from harness.api import Problem
+from harness.world.collision import CollisionChecker, densify
+from harness.world.contact import in_approach
+from harness.world.goalset import build_goal_set
+from harness.world.robot import load_robot
+
+RESULTS: dict[str, float] = {}
+
+
+@pytest.fixture(scope="module")
+def finals(cluttered_scene):
+    robot = load_robot("panda")
+    goal_set = build_goal_set(robot, cluttered_scene, robot.nominal, n_yaw=16)
+    opt = GoalSetChomp()
+    results = [opt.solve(Problem(robot, cluttered_scene, robot.nominal, g.q, goal_set.region)) for g in goal_set.goals]
+    checker = CollisionChecker(robot, cluttered_scene)
+    RESULTS["run_ms"] = 1e3 * float(np.median([r.wall_s for r in results]))
+    return checker, [r.trajectory for r in results], opt.target_approach_fraction
+
+
+def _full(checker, traj, approach_fraction):
+    dense, tau = densify(traj, 0.02, return_times=True)
+    return checker.first_collision(dense, True, True, in_approach(tau, approach_fraction))
+
+
+def _cycle(benchmark, fn, key):
+    it = itertools.cycle(range(1 << 30))
+    benchmark.pedantic(fn, setup=lambda: ((next(it),), {}), rounds=60, iterations=1, warmup_rounds=3)
+    RESULTS[key] = 1e3 * benchmark.stats.stats.median
+
+
+def test_check_full(benchmark, finals):
+    checker, trajs, a = finals
+    _cycle(benchmark, lambda i: _full(checker, trajs[i % len(trajs)], a), "full_ms")
+
+
+def test_check_culled(benchmark, finals):
+    checker, trajs, a = finals
+    _cycle(benchmark, lambda i: checker.trajectory_first_contact(trajs[i % len(trajs)], 0.02, approach_fraction=a),
+           "culled_ms")
+
+
+def test_verdicts_agree(finals):
+    checker, trajs, a = finals
+    for traj in trajs:
+        dense, tau = densify(traj, 0.02, return_times=True)
+        row = _full(checker, traj, a)
+        got = checker.trajectory_first_contact(traj, 0.02, approach_fraction=a)[0]
+        assert got == (None if row < 0 else float(tau[row]))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _summary():
+    yield
+    if {"full_ms", "culled_ms"} <= RESULTS.keys():
+        t0 = time.strftime("%Y-%m-%d %H:%M")
+        print(f"\n[{t0}] final-trajectory check: full {RESULTS['full_ms']:.2f} ms, culled "
+              f"{RESULTS['culled_ms']:.2f} ms median ({RESULTS['full_ms'] / RESULTS['culled_ms']:.1f}x); "
+              f"a whole Goal Set CHOMP run {RESULTS.get('run_ms', float('nan')):.1f} ms median, so the "
+              f"check is {100 * RESULTS['culled_ms'] / RESULTS.get('run_ms', float('nan')):.0f} % of it")
