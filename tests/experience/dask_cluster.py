@@ -14,8 +14,10 @@ import time
 import pytest
 
 HAVE_DASK = importlib.util.find_spec("distributed") is not None
-needs_dask = pytest.mark.skipif(
-    not HAVE_DASK, reason="dask[distributed] is not installed (pip install -e '.[dask]')")
+# marks of a test that needs the `dask` extra: skipped with the reason without it; `extra` lets
+# .ci/run select these tests once it has installed the extras (`pytest -m extra`)
+needs_dask = [pytest.mark.extra, pytest.mark.skipif(
+    not HAVE_DASK, reason="dask[distributed] is not installed (pip install -e '.[dask]')")]
 
 
 def free_port() -> int:

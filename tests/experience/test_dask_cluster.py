@@ -13,6 +13,8 @@ import pandas as pd
 
 from tests.experience.dask_cluster import local_scheduler, needs_dask
 
+pytestmark = needs_dask  # every test here needs a dask cluster
+
 SUITE = """\
 name: dask-cluster
 robot: panda
@@ -36,7 +38,6 @@ def _run(suite, out, cache, env, *extra):
     return pd.read_csv(out / "runs.csv").sort_values("run_key").reset_index(drop=True)
 
 
-@needs_dask
 def test_a_scheduler_address_runs_the_experience_on_its_workers(fake_plugins, tmp_path):
     suite = tmp_path / "suite.yaml"
     suite.write_text(SUITE)
@@ -53,7 +54,6 @@ def test_a_scheduler_address_runs_the_experience_on_its_workers(fake_plugins, tm
     assert set(runs["run_key"]) <= stored
 
 
-@needs_dask
 def test_the_executor_counts_the_cluster_s_worker_threads(fake_site):
     from harness.executors import make_executor
 

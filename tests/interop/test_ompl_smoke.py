@@ -11,7 +11,7 @@ import subprocess
 import pandas as pd
 import pytest
 
-pytestmark = pytest.mark.slow  # uses the shared smoke run
+pytestmark = [pytest.mark.slow, pytest.mark.extra]  # uses the shared smoke run; needs the interop extra
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,8 @@ import sys
 import pandas as pd
 import pytest
 
+from tests.experience.dask_cluster import needs_dask
+
 pytestmark = pytest.mark.slow
 
 SUITE = """\
@@ -28,11 +30,11 @@ OUTCOME = ["run_key", "situation_id", "yaw_index", "cost", "cost_prior", "cost_o
            "checksum", "collision_free"]
 
 
-def test_every_executor_and_worker_count_gives_the_same_leaderboard(fake_plugins, tmp_path):
+def _run_all(fake_plugins, tmp_path, executors) -> dict:
     suite = tmp_path / "suite.yaml"
     suite.write_text(SUITE)
     results = {}
-    for kind, workers in (("serial", 1), ("process", 1), ("process", 2), ("dask", 2)):
+    for kind, workers in executors:
         out = tmp_path / f"{kind}{workers}"
         proc = subprocess.run(
             [sys.executable, "-m", "harness", "run", str(suite), "--out", str(out), "--cache", str(tmp_path / f"c-{out.name}"),
@@ -44,7 +46,23 @@ def test_every_executor_and_worker_count_gives_the_same_leaderboard(fake_plugins
                 for e in board["experiments"]]
         runs = pd.read_csv(out / "runs.csv").sort_values("run_key").reset_index(drop=True)[OUTCOME]
         results[out.name] = (rows, runs)
+    return results
+
+
+def _assert_same(results: dict) -> None:
     ref_rows, ref_runs = results.pop("serial1")
     for name, (rows, runs) in results.items():
         assert rows == ref_rows, name
         pd.testing.assert_frame_equal(runs, ref_runs, check_exact=True)
+
+
+def test_every_executor_and_worker_count_gives_the_same_leaderboard(fake_plugins, tmp_path):
+    _assert_same(_run_all(fake_plugins, tmp_path, (("serial", 1), ("process", 1), ("process", 2))))
+
+
+def test_the_dask_executor_gives_the_serial_leaderboard(fake_plugins, tmp_path):
+    _assert_same(_run_all(fake_plugins, tmp_path, (("serial", 1), ("dask", 2))))
+
+
+for _mark in needs_dask:  # skipped, with the reason, without the dask extra
+    test_the_dask_executor_gives_the_serial_leaderboard = _mark(test_the_dask_executor_gives_the_serial_leaderboard)

@@ -6,6 +6,10 @@ import pytest
 
 from harness.executors import RunFailure, make_executor
 
+from tests.experience.dask_cluster import needs_dask
+
+DASK = pytest.param("dask", marks=needs_dask)  # skipped, with the reason, without the dask extra
+
 pytestmark = pytest.mark.slow  # spawns worker processes and clusters
 
 
@@ -19,7 +23,7 @@ def _ok(result) -> bool:
     return isinstance(result, dict) and "digest" in result
 
 
-@pytest.mark.parametrize("kind", ["process", "dask"])
+@pytest.mark.parametrize("kind", ["process", DASK])
 @pytest.mark.parametrize("fault", ["exit", "sigkill"])
 def test_a_dying_worker_is_retried_then_marked_crashed_and_the_pool_recovers(fake_site, kind, fault):
     items = [{"value": v} for v in range(6)] + [{"value": 99, "fault": fault}]
@@ -32,7 +36,7 @@ def test_a_dying_worker_is_retried_then_marked_crashed_and_the_pool_recovers(fak
         assert all(_ok(r) for r in again.values())
 
 
-@pytest.mark.parametrize("kind", ["process", "dask"])
+@pytest.mark.parametrize("kind", ["process", DASK])
 def test_a_worker_dying_once_is_retried_successfully(fake_site, kind, tmp_path, monkeypatch):
     monkeypatch.setenv("HARNESS_FAKE_STATE_DIR", str(tmp_path))
     with make_executor(kind, workers=2) as ex:
@@ -47,7 +51,7 @@ def test_no_retries_means_one_attempt(fake_site):
     assert got[1].status == "crashed" and got[1].attempts == 1
 
 
-@pytest.mark.parametrize("kind", ["serial", "process", "dask"])
+@pytest.mark.parametrize("kind", ["serial", "process", DASK])
 def test_a_hanging_run_is_cut_off_by_the_timeout(fake_site, kind):
     items = [{"value": 1, "fault": "hang"}] + [{"value": v} for v in range(2, 6)]
     with make_executor(kind, workers=2) as ex:

@@ -305,6 +305,7 @@ def test_progress_lines_are_the_chosen_runs_cost_per_iteration(run_dir_with_prog
     assert checked > 0
 
 
+@pytest.mark.extra  # needs the interop extra (skips without it)
 def test_ompl_own_parser_reads_the_log_and_computes_the_best_planner_views(run_dir_with_progress, tmp_path):
     tools = pytest.importorskip("ompl.tools", reason="OMPL's parser needs the ompl wheel: pip install -e '.[interop]'")
     import sqlite3
