@@ -57,6 +57,7 @@ import pandas as pd
 
 from harness.api import (FAILED_STATUSES, Choice, GoalTable, learner_validation_criterion, needs_outcomes,
                          predict_cost, predicts_cost)
+from harness.progress import advance
 
 Runner = Callable[[str, np.ndarray], dict]
 """``runner(situation_id, init_trajectory) -> {"cost", "collision_free", "status", "run_key"}``
@@ -510,6 +511,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
         for combo in _grid_combinations(run.grid):
             learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
             loss, n_situations = _validation_loss(learner, situations, runner, seed)
+            advance(1, f"{label}: validation search")  # the pipeline's progress display (harness/progress.py)
             entry = {"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations,
                      "criterion": criterion, "criterion_value": loss}
             if criterion == "low_cost_fit_error":
@@ -524,6 +526,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
     learner = _fit(_build(factory, run.variant, params, best_combo), train, label)
     fit_s = time.perf_counter() - t0
     choices = choose_all(learner, test, runner, seed)
+    advance(1, label)
     result = MethodResult(
         method=run.method, variant=run.variant, hyperparameters={**params, **best_combo},
         validation_curve=curve, choices=choices, fit_s=fit_s, predictions=_predictions(learner, test),

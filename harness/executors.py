@@ -647,6 +647,29 @@ class DaskExecutor(Executor):
         return f"DaskExecutor({where}, workers={self.workers})"
 
 
+class Counting(Executor):
+    """``inner`` whose every result also ticks ``progress`` (a :class:`harness.progress.StageProgress`):
+    how a stage that hands its work to an executor (the goal sets) shows its progress. Closing it
+    leaves ``inner`` to its owner."""
+
+    def __init__(self, inner: Executor, progress: Any):
+        self.inner, self.progress = inner, progress
+        self.kind, self.workers = inner.kind, inner.workers
+
+    @property
+    def default_window(self) -> int:
+        return self.inner.default_window
+
+    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+        results = self.inner.run(fn, items, window=window, timeout_s=timeout_s, retries=retries)
+        try:
+            for item, result in results:
+                self.progress.advance()
+                yield item, result
+        finally:
+            results.close()  # abandoned early: the inner executor cleans up as if used directly
+
+
 def make_executor(kind: str = "process", workers: int | None = None, scheduler: str | None = None) -> Executor:
     """Build an executor by name: ``serial``, ``process`` (all cores by default) or ``dask``.
 

@@ -7,6 +7,7 @@ Each stage is a function of its inputs and the suite's seeds (docs/design.md §2
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,10 @@ import pandas as pd
 
 from harness.api import RUN_ERROR_STATUSES, GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
 from harness.errors import BadInputError
+from harness.executors import Counting
 from harness.plugins import PluginManager, get_plugin_manager
+from harness.progress import StageProgress, Waiting, current_stage
+from harness.quiet import import_pybullet_quietly
 from harness.suite import Suite, load_suite
 from harness.worlds import World, build_worlds  # noqa: F401 (re-exported)
 
@@ -67,6 +71,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     from harness.executors import make_executor
     from harness.report import write_outputs
     from harness.store import Store, default_cache_dir
+    from harness.warmup import KernelWarmUp
     from harness.world.robot import available_robots, load_robot
 
     t0 = time.monotonic()
@@ -94,11 +99,17 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     reps: list[_Replication] = []
     try:
         with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
-            for r in range(suite.replications):
-                if suite.replications > 1:
-                    log.info("replication %d of %d", r + 1, suite.replications)
-                reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
-                                       opt_params, feature_plugins, method_factories, stage, shard))
+            # the optimizer's kernels compile in the background while the goal sets are built
+            warm = KernelWarmUp(suite.optimizer.plugin, plugins.get("optimizers", suite.optimizer.plugin).origin,
+                                suite.robot, ex).start()
+            try:
+                for r in range(suite.replications):
+                    if suite.replications > 1:
+                        log.info("replication %d of %d", r + 1, suite.replications)
+                    reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
+                                           opt_params, feature_plugins, method_factories, stage, shard, warm))
+            finally:
+                warm.stop()
         if shard is not None:  # a CI-matrix shard stops after its slice of the experience
             from harness.shards import write_shard_summary
 
@@ -112,7 +123,9 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             from harness.report.pictures import report_images
 
             # pictures show situations of replication 0 (situation ids repeat across replications)
-            images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
+            with Waiting("renders", "drawing the report's pictures (pybullet)"):
+                import_pybullet_quietly()
+                images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
             stage("renders")
         from harness.report.explore import collect_report_data  # report browser, OMPL progress
 
@@ -184,14 +197,15 @@ def _stack(frames: list[pd.DataFrame]) -> pd.DataFrame:
 
 
 def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fresh: bool, plugins,
-               opt_params: dict, feature_plugins, method_factories, stage, shard=None) -> _Replication:
+               opt_params: dict, feature_plugins, method_factories, stage, shard=None, warm=None) -> _Replication:
     """Situations -> goal sets -> experience -> features -> methods for one replication's suite."""
     from harness.experience import build_experience, make_spec
     from harness.features import build_feature_table
 
     tag = f"[replication {replication}] " if replication else ""
     grasp_height = suite.task.goal_set.grasp_height
-    worlds = build_worlds(suite, robot, cache, executor=ex)
+    with StageProgress("goal sets", unit="situations") as progress:
+        worlds = build_worlds(suite, robot, cache, executor=Counting(ex, progress))
     stage(_stage_name("situations_and_goal_sets", replication))
     redrawn = sum(w.redraws > 0 for ws in worlds.values() for w in ws)
     if redrawn:
@@ -205,6 +219,8 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         from harness.shards import shard_specs
 
         specs = shard_specs(specs, shard)
+    if warm is not None:
+        warm.before_runs(specs, store, fresh)
     runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
                                      retries=suite.execution.retries)
     stage(_stage_name("experience", replication))
@@ -217,10 +233,11 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
                                           _n_waypoints(suite, plugins), seed=suite.report.seed)
         stage("noise_floor")
-    features = build_feature_table(
-        [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
-        robot, feature_plugins, _n_waypoints(suite, plugins),
-    )
+    with Waiting("features", "computing the goal features (a first run compiles the feature kernel)"):
+        features = build_feature_table(
+            [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
+            robot, feature_plugins, _n_waypoints(suite, plugins),
+        )
     table = features.merge(
         runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
         on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
@@ -286,10 +303,13 @@ def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, 
             grid = learner_grid(factory, variant)
             grid = {k: v for k, v in grid.items() if k not in m.params}  # a fixed parameter is not searched
             methods.append((factory, MethodRun(m.learner, variant, dict(m.params), grid)))
-    return evaluate_experiment(
-        exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
-        runner, seed=suite.report.seed, goal_counts=exp.goal_counts, replication=replication,
-    )
+    fits = sum(1 + (math.prod(len(v) for v in run.grid.values()) if run.grid and exp.validation else 0)
+               for _, run in methods)
+    with StageProgress(f"methods ({exp.name})", total=fits, unit="fits") as progress, current_stage(progress):
+        return evaluate_experiment(
+            exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
+            runner, seed=suite.report.seed, goal_counts=exp.goal_counts, replication=replication,
+        )
 
 
 def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor):
