@@ -8,6 +8,8 @@ description: >
   (tools/reachability_map.py), the clutter beside the bottle blocks some grasp directions and
   leaves others free. Validation is as large as training, as the paper's protocol needs.
 robot: panda
+# every split re-drawn from 3 derived seeds (replication 0 = the seeds below); docs/design.md §11
+replications: 3
 task:
   goal_set: {yaw_samples: 16, grasp_height: 0.0, ik_restarts: 6}
 optimizer:
