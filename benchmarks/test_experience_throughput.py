@@ -5,6 +5,10 @@ on sampled Panda situations with IK-solved goal sets, from a cold cache, through
 (SQLite + fsynced .npz per run). Workers are started and warmed (imports, robot, numba cache)
 before the clock starts, so runs/s is the steady state; start-up is reported separately.
 
+The dask executor is measured against a LocalCluster of two worker processes (``dask-local-2``)
+and against the address of a scheduler with two worker processes started as separate programs
+(``dask-scheduler-2``, how a real cluster is used); both need the ``dask`` extra.
+
 Targets (never asserted, see ``extra_info`` and the printed table):
 >= 80 runs/s on 2 cores; >= 1.8x from 1 to 2 workers; peak memory (driver + workers) <= 1 GiB.
 CPU time per run (driver and workers) is recorded too: on a shared machine wall-clock runs/s
@@ -24,6 +28,8 @@ import time
 
 import numpy as np
 import pytest
+
+from tests.experience.dask_cluster import needs_dask
 
 N_RUNS = int(os.environ.get("HARNESS_BENCH_RUNS", "500"))
 RESULTS: dict[str, dict] = {}
@@ -125,15 +131,32 @@ def report():
         print(f"  speed-up 1 -> 2 workers: {RESULTS['process-2']['runs_per_s'] / RESULTS['process-1']['runs_per_s']:.2f}x")
 
 
-@pytest.mark.parametrize("kind,workers", [("serial", 1), ("process", 1), ("process", 2)],
-                         ids=["serial", "process-1", "process-2"])
-def test_experience_throughput(benchmark, specs, kind, workers):
+@contextlib.contextmanager
+def _executor(kind: str, workers: int):
+    """``dask-scheduler``: the dask executor given the address of a scheduler with ``workers``
+    worker processes started for the benchmark (as on a real cluster); the others by name."""
     from harness.executors import make_executor
+
+    if kind == "dask-scheduler":
+        from tests.experience.dask_cluster import local_scheduler
+
+        with local_scheduler(workers) as address, make_executor("dask", scheduler=address) as ex:
+            yield ex
+    else:
+        with make_executor(kind, workers=workers) as ex:
+            yield ex
+
+
+@pytest.mark.parametrize("kind,workers", [
+    ("serial", 1), ("process", 1), ("process", 2),
+    pytest.param("dask", 2, marks=needs_dask), pytest.param("dask-scheduler", 2, marks=needs_dask),
+], ids=["serial", "process-1", "process-2", "dask-local-2", "dask-scheduler-2"])
+def test_experience_throughput(benchmark, specs, kind, workers):
     from harness.experience import build_experience
     from harness.store import Store
 
     name = kind if kind == "serial" else f"{kind}-{workers}"
-    with PeakMemory() as mem, make_executor(kind, workers=workers) as ex:
+    with PeakMemory() as mem, _executor(kind, workers) as ex:
         t0 = time.monotonic()
         with tempfile.TemporaryDirectory() as warm, Store.open(warm) as store:
             # one run per worker (different situations) warms every worker outside the clock
