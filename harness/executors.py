@@ -16,9 +16,10 @@ Every executor has the same contract::
   killed and replaced (not retried: a hang is a property of the run).
 * An exception escaping ``fn`` comes back as ``RunFailure("error")`` with the traceback.
 
-``fn`` and the items must be picklable by reference (module-level functions). If ``fn`` has a
-``warm_up(item)`` attribute, each worker process calls it once before its first item, outside
-the time limit (model loading, compilation). Workers run with one
+``fn`` and the items must be picklable by reference (module-level functions). ``warm_up`` (a
+keyword of :meth:`Executor.run`, also module-level) is per-process set-up: each worker process
+calls ``warm_up(item)`` once before its first item, outside the time limit (model loading,
+compilation). Workers run with one
 BLAS/OpenMP thread each: runs are single-threaded by design and results must not depend on the
 thread count. This module imports no numerical library at import time, so a worker sets its thread
 limits before numpy loads.
@@ -103,7 +104,8 @@ class Executor:
         return 2 * self.workers
 
     def run(self, fn: Callable[[Any], Any], items: Iterable[Any], window: int | None = None,
-            timeout_s: float | None = None, retries: int = 0) -> Iterator[tuple[Any, Any]]:
+            timeout_s: float | None = None, retries: int = 0,
+            warm_up: Callable[[Any], Any] | None = None) -> Iterator[tuple[Any, Any]]:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -135,7 +137,7 @@ class SerialExecutor(Executor):
     def __init__(self):
         self._warmed: set = set()
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
         try:
             from threadpoolctl import threadpool_limits
         except ImportError:  # pragma: no cover
@@ -144,7 +146,7 @@ class SerialExecutor(Executor):
         limits = threadpool_limits(limits=1) if threadpool_limits else None
         try:
             for item in items:
-                warm_up(fn, item, self._warmed)
+                warm_once(warm_up, item, self._warmed)
                 yield item, self._one(fn, item, timeout_s)
         finally:
             if limits is not None:
@@ -189,16 +191,17 @@ def _set_parent_death_signal() -> None:
         pass
 
 
-def warm_up(fn: Callable[[Any], Any], item: Any, done: set) -> None:
-    """Call ``fn.warm_up(item)`` once per process and function, if ``fn`` defines it.
+def warm_once(hook: Callable[[Any], Any] | None, item: Any, done: set) -> None:
+    """Call ``hook(item)`` once per process and hook (the ``warm_up`` given to :meth:`Executor.run`).
 
     Per-process set-up a run needs (imports, models, compiled kernels) belongs there: it then
     happens once per worker and outside the run's time limit. A failing warm-up is ignored;
     the run itself will meet the same problem and report it.
     """
-    hook = getattr(fn, "warm_up", None)
-    name = f"{getattr(fn, '__module__', '')}.{getattr(fn, '__qualname__', repr(fn))}"
-    if hook is None or name in done:
+    if hook is None:
+        return
+    name = f"{hook.__module__}.{hook.__qualname__}"
+    if name in done:
         return
     done.add(name)
     try:
@@ -208,7 +211,7 @@ def warm_up(fn: Callable[[Any], Any], item: Any, done: set) -> None:
 
 
 def _worker_main(conn, parent_death_signal: bool) -> None:
-    """Worker loop: receive pickled (task id, fn, item); reply "started", then the result."""
+    """Worker loop: receive pickled (task id, fn, warm-up, item); reply "started", then the result."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
     if parent_death_signal:
         _set_parent_death_signal()
@@ -223,8 +226,8 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
         task_id = None
         try:
             # unpickling imports fn's module: part of the warm-up, not of the run's time
-            task_id, fn, item = pickle.loads(payload)
-            warm_up(fn, item, warmed)
+            task_id, fn, hook, item = pickle.loads(payload)
+            warm_once(hook, item, warmed)
         except Exception:  # noqa: BLE001 - reported as the item's error
             result: Any = RunFailure("error", "cannot unpickle the task in the worker:\n" + traceback.format_exc())
         else:
@@ -345,7 +348,7 @@ class ProcessExecutor(Executor):
                 queue.appendleft(task)
         w.tasks.clear()
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
         from multiprocessing.connection import wait
 
         window = max(1, int(window or self.default_window))
@@ -365,7 +368,7 @@ class ProcessExecutor(Executor):
                 except StopIteration:
                     exhausted = True
                     break
-                payload = pickle.dumps((next_id, fn, item), protocol=pickle.HIGHEST_PROTOCOL)
+                payload = pickle.dumps((next_id, fn, warm_up, item), protocol=pickle.HIGHEST_PROTOCOL)
                 queue.append(_Task(next_id, item, payload))
                 next_id += 1
             for depth in range(1, self.depth + 1):
@@ -495,13 +498,13 @@ class _TimedOut:
     worker: str | None
 
 
-def _dask_task(fn, item, timeout_s: float | None):
+def _dask_task(fn, hook, item, timeout_s: float | None):
     """Runs on a dask worker: the item in a helper thread, given up on after ``timeout_s``."""
     global _DASK_WORKER_READY
     if not _DASK_WORKER_READY:
         single_thread_environment()
         _DASK_WORKER_READY = True
-    warm_up(fn, item, _DASK_WARMED)
+    warm_once(hook, item, _DASK_WARMED)
     if timeout_s is None or not math.isfinite(timeout_s):
         return _call(fn, item)
     box: list[Any] = []
@@ -558,7 +561,7 @@ class DaskExecutor(Executor):
         except OSError as exc:
             raise ExecutorError(f"cannot reach the dask scheduler {scheduler or '(local)'}: {exc}") from exc
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
@@ -571,7 +574,7 @@ class DaskExecutor(Executor):
         def submit(task: _Task) -> None:
             task.attempts += 1
             task.submitted = time.monotonic()
-            fut = self.client.submit(_dask_task, fn, task.item, timeout, pure=False,
+            fut = self.client.submit(_dask_task, fn, warm_up, task.item, timeout, pure=False,
                                      key=f"harness-run-{uuid.uuid4().hex}")
             tasks[fut] = task
             ac.add(fut)
@@ -660,8 +663,8 @@ class Counting(Executor):
     def default_window(self) -> int:
         return self.inner.default_window
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
-        results = self.inner.run(fn, items, window=window, timeout_s=timeout_s, retries=retries)
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
+        results = self.inner.run(fn, items, window=window, timeout_s=timeout_s, retries=retries, warm_up=warm_up)
         try:
             for item, result in results:
                 self.progress.advance()

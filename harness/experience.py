@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import FAILED_STATUSES, STATUSES, Problem
+from harness.api import FAILED_STATUSES, STATUSES, Problem, optimizer_version, optimizer_warm_up
 from harness.executors import Executor, RunFailure
 from harness.progress import ExperienceProgress
 from harness.store import RUN_COLUMNS, STORE_SCHEMA, Store
@@ -174,7 +174,7 @@ def make_spec(situation, goal, grasp_height: float, optimizer_name: str, optimiz
     """
     entry = plugins.get("optimizers", optimizer_name)
     optimizer = entry.factory(**optimizer_params)
-    version = str(getattr(optimizer, "version", "0"))
+    version = optimizer_version(optimizer)
     params = _effective_params(optimizer, optimizer_params)
     init_arr = None if init is None else np.array(init, dtype=float, copy=True)
     situation_key = situation.key()
@@ -319,26 +319,22 @@ def execute_run(spec: RunSpec) -> RunOutcome:
     return _outcome(spec, result, robot, region, t0)
 
 
-def _warm_up(spec: RunSpec) -> None:
-    """Once per worker process, before its first run (see :func:`harness.executors.warm_up`):
+def warm_up_run(spec: RunSpec) -> None:
+    """Once per worker process, before its first run (the executor's ``warm_up``):
     import the optimizer's plugin, build the robot model and the first scene, and let the
     plugin compile its kernels, so that the first run's time limit and wall time measure the
     run only.
 
-    A plugin opts in with a ``warm_up(robot_name)`` callable on its optimizer class or in the
-    class's module (e.g. numba kernels compiled or loaded from their on-disk cache).
+    A plugin opts in with a ``warm_up(robot_name)`` on its optimizer factory
+    (:func:`harness.api.optimizer_warm_up`; e.g. numba kernels compiled or loaded from their cache).
     """
-    import sys
-
     situation = _world(spec)[0]
     factory = _optimizer_factory(spec.optimizer, spec.optimizer_origin)
-    hook = getattr(factory, "warm_up", None) or getattr(sys.modules.get(getattr(factory, "__module__", "")),
-                                                          "warm_up", None)
-    if callable(hook):
+    hook = optimizer_warm_up(factory)
+    if hook is not None:
         hook(situation.robot)
 
 
-execute_run.warm_up = _warm_up  # type: ignore[attr-defined]
 
 
 def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
@@ -435,7 +431,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                 yield spec
 
         for spec, result in executor.run(execute_run, missing(), window=executor.default_window,
-                                         timeout_s=timeout_s, retries=retries):
+                                         timeout_s=timeout_s, retries=retries, warm_up=warm_up_run):
             if isinstance(result, RunOutcome):
                 row = store.commit(result.row, result.trajectory, replace=fresh, cost_history=result.cost_history)
             else:

@@ -156,7 +156,7 @@ def solve_goal_set(task: GoalSetTask) -> dict:
     return _solve(task, load_robot(task.situation.robot))
 
 
-def _warm_up(task: GoalSetTask) -> None:
+def warm_up_goal_set(task: GoalSetTask) -> None:
     """Once per worker: load the robot model and the IK and collision modules."""
     import harness.world.goalset  # noqa: F401
     from harness.world.robot import load_robot
@@ -164,7 +164,6 @@ def _warm_up(task: GoalSetTask) -> None:
     load_robot(task.situation.robot)
 
 
-solve_goal_set.warm_up = _warm_up  # type: ignore[attr-defined]
 
 #: ``solve(tasks) -> (task, cache JSON or RunFailure)`` pairs, in any order
 Solver = Callable[[Iterable[GoalSetTask]], Iterator[tuple[GoalSetTask, Any]]]
@@ -180,7 +179,7 @@ def _in_driver(robot) -> Solver:
 
 def _through(executor, retries: int) -> Solver:
     def solve(tasks):
-        with contextlib.closing(executor.run(solve_goal_set, tasks, retries=retries)) as results:
+        with contextlib.closing(executor.run(solve_goal_set, tasks, retries=retries, warm_up=warm_up_goal_set)) as results:
             yield from results
 
     return solve

@@ -42,8 +42,8 @@ class Recording(Executor):
         self.inner = SerialExecutor()
         self.items = []
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
-        for item, result in self.inner.run(fn, items, window, timeout_s, retries):
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
+        for item, result in self.inner.run(fn, items, window, timeout_s, retries, warm_up):
             self.items.append(item)
             yield item, result
 
@@ -55,12 +55,12 @@ class FailingOne(Recording):
         super().__init__()
         self.index = index
 
-    def run(self, fn, items, window=None, timeout_s=None, retries=0):
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
         for item in items:
             if item.split == "train" and item.index == self.index:
                 yield item, RunFailure("crashed", "the worker process was killed by SIGKILL while running this item")
             else:
-                yield from super().run(fn, [item], window, timeout_s, retries)
+                yield from super().run(fn, [item], window, timeout_s, retries, warm_up)
 
 
 def _suite(tmp_path, text, name="suite.yaml"):

@@ -130,3 +130,16 @@ def task(item: dict):
 
 def raising_task(item):
     raise KeyError(f"task {item} raised")
+
+
+def warm_up_logged(item) -> None:
+    """An executor warm-up: one line (pid) per call in ``HARNESS_FAKE_WARM_LOG``."""
+    with open(os.environ["HARNESS_FAKE_WARM_LOG"], "a") as f:
+        f.write(f"{os.getpid()}\n")
+
+
+def task_with_attribute_warm_up(item: dict):
+    return task(item)
+
+
+task_with_attribute_warm_up.warm_up = warm_up_logged  # the old protocol: executors must ignore it
