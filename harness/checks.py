@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from sklearn.base import clone
 
-from harness.api import Choice, GoalTable, Learner
+from harness.api import Choice, GoalTable, Learner, learner_variants, needs_outcomes
 
 _ALL = object()
 N_YAW = 16
@@ -253,10 +253,7 @@ def check_learner(
     params = dict(params or {})
     name = getattr(cls_or_factory, "__name__", repr(cls_or_factory))
     if variant is _ALL:
-        variants = getattr(cls_or_factory, "variants", None)
-        if variants is None:
-            variants = type(cls_or_factory(**params)).variants
-        variants = list(variants)
+        variants = list(learner_variants(cls_or_factory))  # what the core offers a suite
     else:
         variants = [variant]
 
@@ -306,7 +303,7 @@ def check_learner(
         if not _params_equal(est.get_params(deep=False), p):
             _fail(where, "fit changed a constructor parameter")
 
-        rows = _situations(test, with_outcomes=bool(getattr(est, "needs_outcomes", False)))
+        rows = _situations(test, with_outcomes=needs_outcomes(est))
         choices, scores = _run_choices(est, rows, seed, where)
 
         refit_choices, refit_scores = _run_choices(copy.deepcopy(est).fit(train), rows, seed, where)
