@@ -21,7 +21,7 @@ from harness.errors import BadInputError
 from harness.executors import Counting
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.progress import StageProgress, Waiting, current_stage
-from harness.quiet import import_pybullet_quietly
+from harness.offload import render_process
 from harness.suite import Suite, load_suite
 from harness.worlds import World, build_worlds  # noqa: F401 (re-exported)
 
@@ -123,8 +123,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             from harness.report.pictures import report_images
 
             # pictures show situations of replication 0 (situation ids repeat across replications)
-            with Waiting("renders", "drawing the report's pictures (pybullet)"):
-                import_pybullet_quietly()
+            with Waiting("renders", "drawing the report's pictures (pybullet)"), render_process():
                 images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
             stage("renders")
         from harness.report.explore import collect_report_data  # report browser, OMPL progress

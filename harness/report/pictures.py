@@ -258,6 +258,8 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
 
     A picture whose data does not exist is left out (logged), never drawn from made-up data.
     """
+    from harness.offload import render_picture as offloaded  # in a child process inside render_process()
+
     images: dict[str, bytes] = {}
     specs = {e.name: e for e in suite.experiments}
     for exp in experiments:
@@ -275,7 +277,7 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
         trajectory, why = load_trajectory(store, choice.get("run_key"))
         title = f"{exp.name}: {w.situation.situation_id}, median loss of {method.label}"
         pic = choice_picture(w.situation, goals, choice, method.label, trajectory, title, note=why)
-        images[f"fig7_{exp.name}.png"] = to_png(render_picture(pic, w.situation, robot, width, height))
+        images[f"fig7_{exp.name}.png"] = to_png(offloaded(pic, w.situation, robot, width, height))
     if suite.experiments:
         split, index = suite.experiments[0].test, suite.report.polar_situation
         ws = worlds_by_split.get(split, [])
@@ -284,7 +286,7 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
             goals, note = situation_goals(w.situation, runs, w.goal_set)
             title = f"{w.situation.situation_id}: every goal by final cost"
             pic = goals_picture(w.situation, goals, title, note)
-            images["fig4_scene.png"] = to_png(render_picture(pic, w.situation, robot, width, height))
+            images["fig4_scene.png"] = to_png(offloaded(pic, w.situation, robot, width, height))
         else:
             log.warning("report: polar_situation %d is outside split %s (%d situations)",
                         index, split, len(ws))
