@@ -51,3 +51,18 @@ def test_every_error_class_maps_to_a_declared_exit_code():
     assert all(issubclass(c, HarnessError) for c in classes)
     assert all(c.exit_code in codes for c in classes)
     assert not hasattr(errors, "RunsFailedError")  # exit 3 is the run's result, not an exception
+
+
+def test_exit_3_names_each_failed_method_and_counts_runs_only_when_some_failed():
+    from harness.cli import _failure_lines
+
+    board = {"experiments": [{"name": "main", "rows": [
+        {"method": "svm", "variant": "vanilla", "error": "Traceback ...\nKeyError: 'cost'"},
+        {"method": "random", "variant": None}]}], "dataset": {"failures": {}}}
+    (line,) = _failure_lines(board)
+    assert line == "exit 3: method svm (vanilla) failed in experiment 'main': KeyError: 'cost'; its row has no scores"
+    board["experiments"][0]["rows"].pop(0)
+    board["dataset"]["failures"] = {"diverged": 2, "timeout": 1}
+    (line,) = _failure_lines(board)
+    assert line == "exit 3: 3 optimizer runs failed (diverged 2, timeout 1; see runs.csv, column status)"
+    assert "method" not in line
