@@ -6,7 +6,10 @@ A plugin is a module listed in the ``harness`` entry-point group of its distribu
     my_pkg = "my_pkg.plugin"
 
 and implements one or more of the hooks below with ``@harness.hookimpl``. Each hook receives a
-``register(name, factory)`` callback (the pattern of ``llm`` and datasette).
+``register(name, factory)`` callback (the pattern of ``llm`` and datasette). What a factory's objects
+receive and return, and the optional members the core may use (with their defaults), are declared
+in :mod:`harness.api`; :mod:`harness.checks` checks a plugin against them; ``docs/plugins.md`` is the
+author's guide.
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ def harness_register_optimizers(register):
     ----------
     register : callable
         ``register(name, factory)``; ``factory(**params)`` returns an object with
-        ``solve(problem, init=None) -> harness.api.OptimizerResult`` (see :mod:`harness.api`).
+        ``solve(problem, init=None) -> harness.api.OptimizerResult`` (see :class:`harness.api.Optimizer`;
+        ``harness.checks.check_optimizer``).
     """
 
 
@@ -37,8 +41,10 @@ def harness_register_features(register):
     ----------
     register : callable
         ``register(name, factory)``; ``factory(**params)`` returns an object with
-        ``columns`` (tuple of column names) and
-        ``compute(context: harness.api.FeatureContext) -> dict[str, numpy.ndarray]``.
+        ``columns`` (tuple of column names, none of them reserved: a feature declaring an outcome
+        column such as ``cost`` is refused) and
+        ``compute(context: harness.api.FeatureContext) -> dict[str, numpy.ndarray]``
+        (``harness.checks.check_feature``).
     """
 
 
@@ -50,5 +56,5 @@ def harness_register_learners(register):
     ----------
     register : callable
         ``register(name, factory)``; ``factory(variant=..., **params)`` returns a
-        :class:`harness.api.Learner`.
+        :class:`harness.api.Learner` (``harness.checks.check_learner``).
     """
