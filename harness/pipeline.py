@@ -128,7 +128,8 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             stage("renders")
         from harness.report.explore import collect_report_data  # report browser, OMPL progress
 
-        report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images)
+        report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images,
+                                          history_experiments=experiments)
     finally:
         store.close()
 

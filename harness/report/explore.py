@@ -83,11 +83,15 @@ def _float_or_none(x) -> float | None:
 
 
 def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, experiments, store, robot,
-                        suite, renders: Mapping[str, bytes] | None = None) -> ReportData:
+                        suite, renders: Mapping[str, bytes] | None = None,
+                        history_experiments: Sequence[Any] | None = None) -> ReportData:
     """Gather the chosen runs' cost histories and the explorable page's data (see the module doc).
 
-    ``renders`` are the report's images: a ``fig7_<experiment>.png`` is shown beside the test
-    situation it pictures (:func:`harness.report.pictures.representative_choice`).
+    ``worlds_by_split``, ``runs`` and ``experiments`` are one replication's (the page shows
+    replication 0; situation ids repeat across replications); the cost histories are those of the
+    runs chosen in ``history_experiments`` (default ``experiments``: the pooled results, which the
+    OMPL log lists). ``renders`` are the report's images: a ``fig7_<experiment>.png`` is shown
+    beside the test situation it pictures (:func:`harness.report.pictures.representative_choice`).
     """
     from harness.report.pictures import best_method, representative_choice
 
@@ -97,7 +101,7 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
     data = ReportData(situations=situations_payload(worlds_by_split, robot.name, goal_spec.yaw_samples,
                                                     goal_spec.grasp_height))
     keys: list[str] = []
-    for exp in experiments:
+    for exp in history_experiments if history_experiments is not None else experiments:
         for m in exp.methods:
             keys += [str(k) for k in m.choices.get("run_key", []) if isinstance(k, str) and k]
     for key in dict.fromkeys(keys):
