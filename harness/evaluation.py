@@ -252,6 +252,9 @@ class MethodResult:
     fit_s: float
     predictions: pd.DataFrame | None = None
     error: str | None = None  # the traceback when the method itself failed (no choices then)
+    # the method read the test outcomes to choose (the oracle, ``Learner.needs_outcomes``): a bound
+    # on what a method can reach, shown on the leaderboard but never ranked or used as the reference
+    sees_test_outcomes: bool = False
 
     @property
     def label(self) -> str:
@@ -530,6 +533,7 @@ def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: Go
     result = MethodResult(
         method=run.method, variant=run.variant, hyperparameters={**params, **best_combo},
         validation_curve=curve, choices=choices, fit_s=fit_s, predictions=_predictions(learner, test),
+        sees_test_outcomes=bool(needs_outcomes(learner)),
     )
     return result, learner
 
@@ -667,6 +671,7 @@ def pool_replications(results: Sequence[ExperimentResult]) -> ExperimentResult:
             fit_s=float(np.mean([x.fit_s for x in same])),
             predictions=pd.concat(predictions, ignore_index=True) if predictions else None,
             error="; ".join(f"replication {k}: {x.error}" for k, x in enumerate(same) if x.error) or None,
+            sees_test_outcomes=any(x.sees_test_outcomes for x in same),
         ))
     curves = [r.goal_count_curve for r in results if r.goal_count_curve is not None]
     curve = None

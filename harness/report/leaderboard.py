@@ -39,6 +39,13 @@ SCHEMA_VERSION = 1
 DECIMALS = 6  # keeps the file diff-stable across platforms without losing anything a reader uses
 
 
+def significant(p: float | None, digits: int = 3) -> float | None:
+    """A p-value rounded to ``digits`` significant digits (not decimals: small p stay readable)."""
+    if p is None or not math.isfinite(float(p)):
+        return None
+    return float(f"{float(p):.{digits}g}")
+
+
 def jsonable(value: Any) -> Any:
     """Plain JSON types: numpy scalars and arrays unwrapped, non-finite floats become ``null``."""
     if isinstance(value, Mapping):
@@ -131,6 +138,7 @@ def leaderboard_row(result: MethodResult, n_boot: int, seed: int,
         "failed_choices": s["failed_choices"],
         "excluded_situations": s["excluded_situations"],
         "per_situation": per_situation(result.choices) if len(result.choices) else {},
+        "sees_test_outcomes": bool(result.sees_test_outcomes),
     }
     if replications and len(replications) > 1:
         row["replications"] = replication_summary(replications)
@@ -146,9 +154,11 @@ def _row_label(row: Mapping[str, Any]) -> str:
 def add_paired_statistics(entry: dict[str, Any], n_boot: int, seed: int) -> None:
     """``rank_group`` and ``paired_vs_best`` on every row, ``variant_comparisons`` on the entry."""
     rows = entry["rows"]
-    losses = {_row_label(r): r.get("per_situation") or {} for r in rows}
-    groups = stats.rank_groups(losses)
-    scored = [r for r in rows if groups[_row_label(r)] is not None]
+    # a method that saw the test outcomes (the oracle) is a bound: not ranked, never the reference
+    ranked = [r for r in rows if not r.get("sees_test_outcomes")]
+    losses = {_row_label(r): r.get("per_situation") or {} for r in ranked}
+    groups = {_row_label(r): None for r in rows} | stats.rank_groups(losses)
+    scored = [r for r in ranked if groups[_row_label(r)] is not None]
     best = scored[0] if scored else None  # rows are sorted by mean loss
     others = [r for r in scored if r is not best]
     tests = {_row_label(r): stats.paired(losses[_row_label(r)], losses[_row_label(best)], n_boot, seed)
@@ -161,7 +171,14 @@ def add_paired_statistics(entry: dict[str, Any], n_boot: int, seed: int) -> None
         if label in tests:
             r["paired_vs_best"] = jsonable({"reference": _row_label(best), **tests[label].as_dict(),
                                             "p_holm": holm[label]})
-    entry["variant_comparisons"] = jsonable(variant_comparisons(rows, n_boot, seed))
+            # p-values keep their significant digits (jsonable rounds to decimals, which would
+            # print a p of 1e-12 as 0)
+            r["paired_vs_best"]["p"] = significant(tests[label].p)
+            r["paired_vs_best"]["p_holm"] = significant(holm[label])
+    comparisons = variant_comparisons(rows, n_boot, seed)
+    entry["variant_comparisons"] = jsonable(comparisons)
+    for out, raw in zip(entry["variant_comparisons"], comparisons):
+        out["p"] = raw["p"]                       # already rounded to significant digits
 
 
 def variant_comparisons(rows: list[Mapping[str, Any]], n_boot: int, seed: int) -> list[dict[str, Any]]:
@@ -175,6 +192,7 @@ def variant_comparisons(rows: list[Mapping[str, Any]], n_boot: int, seed: int) -
         t = stats.paired(de.get("per_situation") or {}, vanilla.get("per_situation") or {}, n_boot, seed)
         better = t.p is not None and t.p < stats.ALPHA and t.mean is not None and t.mean < 0
         out.append({"method": method, **t.as_dict(), "data_efficient_better": bool(better)})
+        out[-1]["p"] = significant(t.p)
     return out
 
 
@@ -308,7 +326,7 @@ def markdown_table(rows: list[Mapping[str, Any]]) -> str:
         if with_reps and not reps:
             reps = " | –"
         lines.append(
-            f"| {_fmt(r.get('rank_group'))} | {r['method']} | {r['variant'] or '–'} | {_fmt(loss['mean'])} "
+            f"| {'bound' if r.get('sees_test_outcomes') else _fmt(r.get('rank_group'))} | {r['method']} | {r['variant'] or '–'} | {_fmt(loss['mean'])} "
             f"| {_fmt(loss['median'])} | {ci_text} | {_paired_cell(r)} "
             f"| {_fmt(r['best_goal_rate'])} | {_fmt(r['collision_free_rate'])} | {r['n_test_situations']} "
             f"| {r.get('failed_choices', 0)} | {hp.replace('|', '/')} | {_fmt(r['fit_s'], 3)} "
@@ -362,7 +380,8 @@ def leaderboard_markdown(board: Mapping[str, Any]) -> str:
         "a failed or colliding chosen run counts as the situation's worst collision-free goal.  ",
         "Group: Holm rank groups at 0.05 (group 1: the best method and those a paired Wilcoxon test "
         "cannot tell from it; then the same on the rest). Δ vs best: paired difference to the best row "
-        "over the same test situations, seeded bootstrap 95 % interval, Wilcoxon p (Holm-adjusted)."
+        "over the same test situations, seeded bootstrap 95 % interval, Wilcoxon p (Holm-adjusted). "
+        "A method that sees the test outcomes (the oracle) is a bound, not ranked."
         + (f"  \nReplications: {ds['replications']} (every split redrawn per replication; statistics pool "
            "their situations)." if int(ds.get("replications") or 1) > 1 else ""),
     ]

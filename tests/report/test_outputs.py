@@ -107,13 +107,21 @@ def test_leaderboard_carries_the_issue_15_fields(written):
     exp = board["experiments"][0]
     assert exp["excluded_no_collision_free"] == 1  # the synthetic test split has one situation whose runs all fail
     scored = [r for r in exp["rows"] if r.get("error") is None]
-    assert all(isinstance(r["rank_group"], int) and r["rank_group"] >= 1 for r in scored)
-    assert exp["rows"][0]["rank_group"] == 1 and "paired_vs_best" not in exp["rows"][0]
-    assert all(r["paired_vs_best"]["reference"] for r in scored[1:])
+    bounds = [r for r in scored if r["sees_test_outcomes"]]
+    ranked = [r for r in scored if not r["sees_test_outcomes"]]
+    # the oracle sees the test outcomes: a bound, never ranked nor the paired reference
+    assert [r["method"] for r in bounds] == ["oracle"]
+    assert bounds[0]["rank_group"] is None and "paired_vs_best" not in bounds[0]
+    assert all(isinstance(r["rank_group"], int) and r["rank_group"] >= 1 for r in ranked)
+    assert ranked[0]["rank_group"] == 1 and "paired_vs_best" not in ranked[0]
+    assert all(r["paired_vs_best"]["reference"] == ranked[0]["method"] + (f" ({ranked[0]['variant']})"
+               if ranked[0]["variant"] else "") for r in ranked[1:])
+    # p-values keep their significant digits in the JSON (no p printed as 0 by decimal rounding)
+    assert all(r["paired_vs_best"]["p"] is None or r["paired_vs_best"]["p"] > 0 for r in ranked[1:])
     assert all(len(r["per_situation"]) == r["n_test_situations"] for r in scored)
     assert {c["method"] for c in exp["variant_comparisons"]} >= {"linear_regression"}
     csv = pd.read_csv(out / "leaderboard.csv")
-    assert list(csv["rank_group"]) == [r.get("rank_group") for r in exp["rows"]]
+    assert [None if pd.isna(v) else v for v in csv["rank_group"]] == [r.get("rank_group") for r in exp["rows"]]
     md = (out / "leaderboard.md").read_text()
     assert "Data-efficient vs vanilla" in md and "linear_regression: data-efficient − vanilla" in md
 
