@@ -23,12 +23,14 @@ MESSAGE = ("waiting for the optimizer's kernels: numba compiles them on the firs
            "or after a kernel change (once; cached on disk for later runs)")
 
 
-def _compile(optimizer_name: str, origin: str, robot_name: str) -> None:
+def _compile(optimizer_name: str, origin: str, robot_name: str, parent_death_signal: bool) -> None:
     """In the background process: the optimizer's warm-up, as a worker would run it."""
     from harness.api import optimizer_warm_up
-    from harness.executors import single_thread_environment
+    from harness.executors import _set_parent_death_signal, single_thread_environment
     from harness.experience import _optimizer_factory
 
+    if parent_death_signal:  # a killed driver leaves no compiling orphan behind, as with the workers
+        _set_parent_death_signal()
     single_thread_environment()  # the same thread limits (and so the same compiled code paths) as a worker
     hook = optimizer_warm_up(_optimizer_factory(optimizer_name, origin))
     if hook is not None:
@@ -51,9 +53,13 @@ class KernelWarmUp:
     def start(self) -> KernelWarmUp:
         if self.enabled:
             import multiprocessing
+            import threading
 
             ctx = multiprocessing.get_context("spawn")
-            self._proc = ctx.Process(target=_compile, args=self.args, daemon=True, name="harness-kernel-warm-up")
+            # PDEATHSIG fires when the thread that started the child exits: only safe from the main thread
+            pdeath = threading.current_thread() is threading.main_thread()
+            self._proc = ctx.Process(target=_compile, args=(*self.args, pdeath), daemon=True,
+                                     name="harness-kernel-warm-up")
             self._proc.start()
         return self
 
