@@ -312,7 +312,10 @@ class View3D {
 // ---------------------------------------------------------------------------------------------
 function fmt(v, d = 3) { return v === null || v === undefined ? "–" : Number(v).toFixed(d); }
 function esc(s) { return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]); }
-function choiceLabel(c) { return c.yaw_index >= 0 ? `goal ${c.yaw_index}` : c.yaw_index === -1 ? "trajectory" : "expectation"; }
+function choiceLabel(c) {
+  if (c.excluded) return "excluded";  // no goal of the situation had a usable run
+  return c.yaw_index >= 0 ? `goal ${c.yaw_index}` : c.yaw_index === -1 ? "trajectory" : "expectation";
+}
 
 function initExplorer(data) {
   const expSel = document.getElementById("explore-experiment");
