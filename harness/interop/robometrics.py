@@ -1,10 +1,14 @@
 """The robometrics / cuRobo problem format: our situations out, and back in (issue 18 item 2).
 
-The format, as read from its sources (robometrics ``robometrics/datasets.py``,
-``structure_problems``, and its ``content/dataset/demo_set.yaml``; cuRobo's benchmark scripts,
-which load the same files with ``motion_benchmaker_raw`` / ``mpinets_raw`` and skip every problem
-whose ``collision_buffer_ik`` is negative): a YAML (or JSON) mapping from a problem-set name to a
-list of problems, each with exactly the keys
+The format, as read from its sources: fishbotics/robometrics ``robometrics/datasets.py``
+(``structure_problems`` asserts the key sets below and builds geometrout cuboids/cylinders from
+``dims``/``radius``/``height`` and ``pose[:3]``, ``pose[3:]``) and its
+``robometrics/content/dataset/demo_set.yaml``; NVlabs/curobo ``benchmark/robometrics_benchmark.py``,
+which loads the same files (``motion_benchmaker_raw``, ``mpinets_raw``, ``demo_raw``), skips every
+problem whose ``collision_buffer_ik`` is negative, plans from ``start`` to ``goal_pose``
+(``position_xyz + quaternion_wxyz``) and builds its world with ``WorldConfig.from_dict(obstacles)``.
+A file is a YAML (or JSON) mapping from a problem-set name to a list of problems, each with
+exactly the keys
 
     start                 (n,) joint configuration
     goal_pose             {frame, position_xyz: [x, y, z], quaternion_wxyz: [w, x, y, z]}
