@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -162,7 +162,7 @@ class PluginRef(Strict):
 
 class FeaturesSpec(Strict):
     plugins: list[PluginRef] = Field(default_factory=lambda: [PluginRef(plugin="minimal")], min_length=1)
-    columns: list[str] | None = Field(None, description="columns the learners use; all when omitted")
+    columns: list[str] | None = Field(None, min_length=1, description="columns the learners use; all when omitted")
     domain_adaptation: bool = True
 
 
@@ -180,8 +180,9 @@ class ExperimentSpec(Strict):
     validation: str | None = None
     test: str
     methods: list[MethodSpec] | None = Field(None, description="overrides the suite's methods")
-    columns: list[str] | None = Field(None, description="feature columns for this experiment")
-    goal_counts: list[int] | None = Field(None, description="Fig. 9 right: goals considered")
+    columns: list[str] | None = Field(None, min_length=1, description="feature columns for this experiment")
+    goal_counts: list[Annotated[int, Field(ge=1)]] | None = Field(None, min_length=1,
+                                                                  description="Fig. 9 right: goals considered")
     similarity: float | None = Field(None, description="Fig. 8: how different train is from test (x axis)")
 
 
@@ -592,10 +593,15 @@ def _plugin_check(data: dict, doc: LoadedYaml, plugins) -> list[str]:
     column_lists = [(("features", "columns"), feats.get("columns"))]
     column_lists += [(("experiments", j, "columns"), exp.get("columns")) for j, exp in _experiments(data)]
     for loc, columns in column_lists:
+        seen: set[str] = set()
         for k, col in _listed(columns):
             if not isinstance(col, str):
                 continue
             where = doc.where(loc + (k,))
+            if col in seen:
+                problems.append(f"{where}: column {col!r} is listed twice")
+                continue
+            seen.add(col)
             if reserved_column(col):
                 problems.append(f"{where}: column {col!r} is not a feature column: outcomes and identity "
                                 "columns can never be learner inputs")

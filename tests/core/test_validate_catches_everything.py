@@ -76,6 +76,8 @@ FEATURE_COLUMN = edit("straight_line_obstacle_cost]", "straight_line_obstacle_co
 OUTCOME_COLUMN = edit("straight_line_obstacle_cost]", "cost]")
 EXPERIMENT_OUTCOME = edit("test: test}", "test: test, columns: [start_goal_distance, status]}")
 OFF_THE_TABLE = edit("train: {count: 2, seed: 1}", "train: {count: 2, seed: 1, target: {x: [0.1, 0.2]}}")
+TWICE = edit("straight_line_obstacle_cost]", "start_goal_distance]")
+GOAL_COUNT = edit("test: test}", "test: test, goal_counts: [0, 2]}")
 START_LENGTH = edit("train: {count: 2, seed: 1}", "train: {count: 2, seed: 1, start: {nominal: [0, 0, 0]}}")
 
 CASES = [
@@ -97,6 +99,8 @@ CASES = [
      "column 'cost' is not a feature column: outcomes and identity columns can never be learner inputs"),
     ("outcome-as-experiment-feature", EXPERIMENT_OUTCOME, at(EXPERIMENT_OUTCOME, 11, "status"),
      "column 'status' is not a feature column"),
+    ("column-listed-twice", TWICE, at(TWICE, 6, "start_goal_distance]"), "column 'start_goal_distance' is listed twice"),
+    ("goal-count-below-one", GOAL_COUNT, at(GOAL_COUNT, 11, "0, 2]"), "greater than or equal to 1"),
     ("target-off-the-table", OFF_THE_TABLE, at(OFF_THE_TABLE, 8, "train"), "the bottle would stand off the table"),
     ("start-of-the-wrong-length", START_LENGTH, at(START_LENGTH, 8, "train"), "start.nominal has 3 values"),
 ]
