@@ -22,6 +22,7 @@ from harness.world.scene import Box, Cylinder, Scene
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 MAX_PLACEMENT_TRIES = 500     # per clutter object
 MAX_START_TRIES = 200
+MAX_CLUTTER_DRAWS = 20        # clutter redrawn when it leaves no collision-free start (a fixed start)
 DESCRIPTOR_SECTORS = 8        # clutter summary: nearest obstacle per yaw sector around the bottle
 DESCRIPTOR_FAR = 0.5          # sector distance when the sector is empty, m
 
@@ -231,7 +232,7 @@ def _sample_start(split_name: str, index: int, spec, robot, scene: Scene, rng: n
     nominal = np.asarray(spec.start.nominal if spec.start.nominal is not None else robot.nominal, dtype=float)
     checker = CollisionChecker(robot, scene)
     p = float(spec.start.perturbation)
-    for _ in range(MAX_START_TRIES):
+    for _ in range(MAX_START_TRIES if p > 0 else 1):   # no perturbation: one start to try
         q = robot.clip(nominal + rng.uniform(-p, p, size=robot.n_dof))
         if not checker.in_collision(q):
             return tuple(float(v) for v in q)
@@ -254,10 +255,20 @@ def sample_situation(split_name: str, spec, robot, index: int, attempt: int = 0)
     t = spec.target
     x, y = float(rng.uniform(*t.x)), float(rng.uniform(*t.y))
     target = Cylinder(float(t.radius), float(t.height), (x, y, z_top + float(t.height) / 2.0))
-    obstacles = _sample_clutter(split_name, index, spec, table, target, rng)
-    scene = Scene(table, target, obstacles)
-    start = _sample_start(split_name, index, spec, robot, scene, rng)
-    return Situation(split_name, index, robot.name, start, table, target, obstacles)
+    # clutter may stand where every start the split allows collides (with ``perturbation: 0`` there
+    # is only one): then the clutter is drawn again from the same generator, so a situation whose
+    # first draw works is exactly what it always was
+    for draw in range(MAX_CLUTTER_DRAWS):
+        obstacles = _sample_clutter(split_name, index, spec, table, target, rng)
+        scene = Scene(table, target, obstacles)
+        try:
+            start = _sample_start(split_name, index, spec, robot, scene, rng)
+        except SceneError as exc:
+            if draw == MAX_CLUTTER_DRAWS - 1:
+                raise SceneError(f"{exc} (clutter drawn {MAX_CLUTTER_DRAWS} times)") from None
+            continue
+        return Situation(split_name, index, robot.name, start, table, target, obstacles)
+    raise AssertionError("unreachable")
 
 
 def sample_situations(split_name: str, spec, robot) -> list[Situation]:

@@ -110,3 +110,21 @@ def test_every_goal_dropped_names_split(robot):
     s = sample_situation("walled", spec, robot, 0)
     with pytest.raises(SceneError, match="'walled'.*every one of the 16 goals"):
         goal_set_for(s, robot)
+
+
+def test_clutter_that_blocks_a_fixed_start_is_drawn_again():
+    """With ``perturbation: 0`` the start is the nominal configuration; clutter standing in the arm
+    is drawn again (seed 8000's third situation blocked it on the first draw) instead of failing."""
+    from harness.suite import SplitSpec
+    from harness.world.collision import CollisionChecker
+    from harness.world.robot import load_robot
+    from harness.world.situations import sample_situation
+
+    robot = load_robot("panda")
+    spec = SplitSpec(count=4, seed=8000, start={"perturbation": 0.0}, target={"x": [0.46, 0.46], "y": [0.0, 0.0]},
+                     clutter={"count": [2, 3], "distance": [0.1, 0.28]})
+    for i in range(4):
+        s = sample_situation("family", spec, robot, i)
+        assert np.allclose(s.start, robot.nominal)
+        assert not CollisionChecker(robot, s.scene()).in_collision(np.asarray(s.start))
+        assert s == sample_situation("family", spec, robot, i)     # still deterministic
