@@ -193,7 +193,10 @@ def test_a_learner_raising_in_fit_is_loud_and_loses_no_optimizer_run(learner_fau
     assert again.returncode == 0, again.stderr
     assert _calls(tmp) == 0
     dataset = json.loads((tmp / "out-again" / "leaderboard.json").read_text())["dataset"]
-    assert (dataset["optimizer_runs"], dataset["cached_runs"]) == (0, computed)
+    # the optimizer calls were the experience plus the noise floor's re-solves, both cached
+    noise = dataset["noise_floor_pct"]
+    assert dataset["optimizer_runs"] == 0
+    assert dataset["cached_runs"] + noise["n"] + noise["failed"] == computed
 
 
 def test_a_learner_raising_in_fit_fails_only_its_method(learner_fault_run):
