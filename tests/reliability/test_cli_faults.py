@@ -83,11 +83,13 @@ def test_interrupted_harness_run_then_the_same_command_recomputes_only_what_is_m
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     runs = pd.read_csv(out / "runs.csv")
-    assert fake_plugins.calls() == len(runs) - committed
     dataset = json.loads((out / "leaderboard.json").read_text())["dataset"]
+    # the interrupted run never reached the noise floor's re-solves: this one computes them too
+    noise = dataset["noise_floor_pct"]["n"] + dataset["noise_floor_pct"]["failed"]
+    assert fake_plugins.calls() == len(runs) - committed + noise
     assert (dataset["optimizer_runs"], dataset["cached_runs"]) == (len(runs) - committed, committed)
     with Store.open(cache) as store:
-        assert sorted(store.keys()) == sorted(runs["run_key"])
+        assert set(runs["run_key"]) <= set(store.keys()) and len(store) == len(runs) + noise
         for key in runs["run_key"]:
             store.load_trajectory(key)
 
@@ -106,5 +108,7 @@ def test_two_harness_runs_on_one_cache_at_once(fake_plugins, tmp_path):
     pd.testing.assert_frame_equal(a, b)
     boards = [json.loads((tmp_path / f"out{i}" / "leaderboard.json").read_text()) for i in range(2)]
     assert _results(boards[0]) == _results(boards[1])
-    with Store.open(cache) as store:
-        assert sorted(store.keys()) == sorted(a["run_key"])  # every key stored once
+    noise = boards[0]["dataset"]["noise_floor_pct"]
+    with Store.open(cache) as store:  # every key stored once: the runs and the noise floor's re-solves
+        assert set(a["run_key"]) <= set(store.keys())
+        assert len(store) == len(a) + noise["n"] + noise["failed"]
