@@ -116,6 +116,9 @@ class Problem:
         The goal configuration the straight-line initialisation ends at (fixed for CHOMP).
     region : GraspRegion or None
         The goal-set constraint h(ξ[T-1]) = 0 for Goal Set CHOMP; ``None`` means a fixed goal.
+
+    For a unit test, :func:`harness.checks.example_problem` builds a real one (a table, the bottle,
+    one box, goals from real IK).
     """
 
     robot: "Robot"
@@ -208,7 +211,7 @@ class FeatureContext:
         T the optimizer's ``n_waypoints``.
 
     ``compute`` returns one finite value per kept goal, in ``goal_set.goals`` order, for every
-    declared column.
+    declared column. :func:`harness.checks.example_feature_context` builds a real one for tests.
     """
 
     situation: "Situation"
