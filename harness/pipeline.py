@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from harness.api import RUN_ERROR_STATUSES, GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
-from harness.errors import BadInputError
+from harness.errors import EXIT_FAILED, EXIT_OK, BadInputError
 from harness.executors import Counting
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.progress import StageProgress, Waiting, current_stage
@@ -115,7 +115,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
 
             done = write_shard_summary(out, suite, shard, [rep.summary for rep in reps])
             shard_errors = sum(v for k, v in done["failures"].items() if k in RUN_ERROR_STATUSES)
-            return RunResult(exit_code=3 if shard_errors else 0, out_dir=out, shard=done)
+            return RunResult(exit_code=EXIT_FAILED if shard_errors else EXIT_OK, out_dir=out, shard=done)
         first = reps[0]
         experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
         images = None
@@ -155,7 +155,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                                 figures=suite.report.figures, extra_images=images, report_data=report_data)
     failed = (sum(v for k, v in failures.items() if k in RUN_ERROR_STATUSES)
               + sum(m.error is not None for e in experiments for m in e.methods))
-    return RunResult(exit_code=3 if failed else 0, out_dir=out, leaderboard=leaderboard)
+    return RunResult(exit_code=EXIT_FAILED if failed else EXIT_OK, out_dir=out, leaderboard=leaderboard)
 
 
 # ---------------------------------------------------------------------------------------------
