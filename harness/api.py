@@ -250,6 +250,8 @@ class GoalTable:
     (:data:`OUTCOME_COLUMNS`: ``cost``, ``status``, ``collision_free``, ``run_key``, ...). At choose
     time the rows carry no outcome column (:meth:`without_outcomes`), unless the learner sets
     ``needs_outcomes``. ``trajectory(run_key)`` loads a stored final trajectory (training data only).
+    ``extras`` is carried along with the table (sub-tables share it) for a caller's own use; the
+    core neither fills nor reads it.
     """
 
     frame: pd.DataFrame
