@@ -236,7 +236,8 @@ def _render_main(suite_path, split, index, method, experiment, goals_flag, run_d
     if gui and not _has_display():  # before any slow work
         raise BadInputError("--gui needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
                             "render to a file with --out instead")
-    suite = load_suite(suite_path, plugins=get_plugin_manager(strict=strict_plugins or None))
+    # lazy: only the plugin modules the suite names are imported (torch only if a neural net is fitted)
+    suite = load_suite(suite_path, plugins=get_plugin_manager(strict=strict_plugins or None, lazy=True))
     check_situation(suite, split, index, suite_path)  # before the robot model, slow to import, loads
     from harness.world.robot import available_robots, load_robot
 
