@@ -91,4 +91,5 @@ def test_key_order_does_not_change_cache_keys_and_a_parameter_does(fake_plugins,
 
     changed = _run(fake_plugins, tmp_path, "changed", BLOCK.replace("noise: 0.05", "noise: 0.06"))
     assert (changed["dataset"]["optimizer_runs"], changed["dataset"]["cached_runs"]) == (total, 0)
-    assert fake_plugins.calls() == total
+    noise = changed["dataset"]["noise_floor_pct"]          # its re-solves run the optimizer too
+    assert fake_plugins.calls() == total + noise["n"] + noise["failed"]
