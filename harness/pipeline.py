@@ -171,10 +171,11 @@ def replication_seed(seed: int, replication: int) -> int:
 
 
 def replication_suite(suite: Suite, replication: int) -> Suite:
-    """The suite with every split's seed replaced by :func:`replication_seed` (replication 0: itself)."""
+    """The suite with every sampled split's seed replaced by :func:`replication_seed` (replication 0:
+    itself); a split read from a situations file is the same in every replication."""
     if replication == 0:
         return suite
-    splits = {name: spec.model_copy(update={"seed": replication_seed(spec.seed, replication)})
+    splits = {name: spec if spec.fixed else spec.model_copy(update={"seed": replication_seed(spec.seed, replication)})
               for name, spec in suite.splits.items()}
     return suite.model_copy(update={"splits": splits})
 

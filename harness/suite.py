@@ -119,20 +119,55 @@ class ClutterSpec(Strict):
     _distance = field_validator("distance")(_range(lo_min=0.0))
 
 
+#: The fields of a sampled split that a split read from a situations file has no use for.
+SAMPLING_FIELDS = ("seed", "derive_from", "table", "start", "target", "clutter")
+
+
 class SplitSpec(Strict):
-    """A named family of situations, sampled deterministically from ``seed``.
+    """A named family of situations, sampled deterministically from ``seed``, or read as they are
+    from a situations file (``situations_file``; see :mod:`harness.fixed_splits`).
 
     ``derive_from`` names another split whose fields this one inherits; the fields given here
     override the parent's (deep-merged), so a chain of splits can move further and further away.
     """
 
-    count: int = Field(ge=1, le=100_000)
-    seed: int = Field(ge=0)
+    count: int | None = Field(None, ge=1, le=100_000, description=(
+        "situations in the split; required unless situations_file is given, where it takes the "
+        "file's first count situations (all of them when omitted)"))
+    seed: int | None = Field(None, ge=0, description="sampling seed; required unless situations_file is given")
     derive_from: str | None = None
     table: TableSpec = TableSpec()
     start: StartSpec = StartSpec()
     target: TargetSpec = TargetSpec()
     clutter: ClutterSpec = ClutterSpec()
+    situations_file: str | None = Field(None, description=(
+        "issue 18: a situations.json (written by `harness run` beside its results, or by `harness import "
+        "robometrics`), relative to the suite file's folder; the split holds its situations and goal sets "
+        "as given (no sampling, no IK, never redrawn, the same in every replication). seed, derive_from, "
+        "table, start, target and clutter do not apply and are refused; no split may derive from it"))
+    situations_split: str | None = Field(None, description=(
+        "the split of situations_file to read (default: this split's own name)"))
+
+    @model_validator(mode="after")
+    def _sampled_or_fixed(self):
+        if self.situations_file is None:
+            missing = [f for f in ("count", "seed") if getattr(self, f) is None]
+            if missing:
+                raise ValueError(f"a sampled split needs {' and '.join(missing)} "
+                                 "(or situations_file: to read fixed situations)")
+            if self.situations_split is not None:
+                raise ValueError("situations_split names a split of situations_file, which is not given")
+        else:
+            given = [f for f in SAMPLING_FIELDS if f in self.model_fields_set]
+            if given:
+                raise ValueError(f"a split read from situations_file is not sampled: {', '.join(given)} "
+                                 "do not apply (remove them; no split may derive from a fixed split either)")
+        return self
+
+    @property
+    def fixed(self) -> bool:
+        """Read from a situations file rather than sampled."""
+        return self.situations_file is not None
 
 
 class GoalSetSpec(Strict):
@@ -213,7 +248,8 @@ class Suite(Strict):
     report: ReportSpec = ReportSpec()
     replications: int = Field(1, ge=1, le=100, description=(
         "issue 15: run the pipeline N times, every split redrawn from seeds derived from its own "
-        "(replication 0 uses the suite's seeds; see harness/pipeline.py replication_seed)"))
+        "(replication 0 uses the suite's seeds; see harness/pipeline.py replication_seed); a split read "
+        "from a situations_file is not redrawn: it is the same in every replication"))
 
     @model_validator(mode="after")
     def _experiments_have_methods(self):
@@ -430,6 +466,7 @@ def parse_suite(doc: LoadedYaml, plugins=None) -> Suite:
         problems.extend(_plugin_check(data, doc, plugins))
     if suite is not None:
         problems.extend(_split_check(suite, doc))
+        suite = _read_fixed_splits(suite, doc, problems)
     if problems:
         raise SuiteError(sorted(set(problems), key=_sort_key))
     assert suite is not None
@@ -477,23 +514,49 @@ def _cross_check(data: dict, doc: LoadedYaml) -> list[str]:
     return problems
 
 
+def _n_dof(robot: str) -> int:
+    """The robot's joint count, read from its data file without loading the model (fast)."""
+    spec = yaml.safe_load((resources.files("harness.world") / "robots" / f"{robot}.yaml").read_text())
+    return len(spec["nominal"])
+
+
 def _split_check(suite: Suite, doc: LoadedYaml) -> list[str]:
     """What the situation sampler would refuse (a bottle off the table, a start of the wrong length),
     for every split an experiment uses."""
     from harness.errors import SceneError
     from harness.world.situations import check_split
 
-    spec = yaml.safe_load((resources.files("harness.world") / "robots" / f"{suite.robot}.yaml").read_text())
-    robot = SimpleNamespace(name=suite.robot, n_dof=len(spec["nominal"]))  # the robot's length, unloaded
+    robot = SimpleNamespace(name=suite.robot, n_dof=_n_dof(suite.robot))
     problems = []
     for name in suite.used_splits():
-        if name not in suite.splits:
-            continue  # reported by _cross_check
+        if name not in suite.splits or suite.splits[name].fixed:
+            continue  # reported by _cross_check; checked by _read_fixed_splits
         try:
             check_split(name, suite.splits[name], robot)
         except SceneError as exc:
             problems.append(f"{doc.where(('splits', name))}: {exc}")
     return problems
+
+
+def _read_fixed_splits(suite: Suite, doc: LoadedYaml, problems: list[str]) -> Suite:
+    """Every split read from a situations file, checked as :func:`harness.fixed_splits.read_fixed`
+    checks it when the worlds are built; the suite returned names each file by its absolute path
+    and gives each such split its ``count``."""
+    from harness.fixed_splits import FixedSplitProblem, read_fixed
+
+    base = Path(doc.path).resolve().parent
+    splits = dict(suite.splits)
+    for name, split in suite.splits.items():
+        if not split.fixed:
+            continue
+        split = split.model_copy(update={"situations_file": str(base / split.situations_file)})
+        try:
+            fixed = read_fixed(name, split, suite.robot, _n_dof(suite.robot), suite.task.goal_set)
+        except FixedSplitProblem as exc:
+            problems.append(f"{doc.where(('splits', name, exc.key))}: {exc}")
+            continue
+        splits[name] = split.model_copy(update={"count": len(fixed)})
+    return suite.model_copy(update={"splits": splits})
 
 
 def _accepted_parameters(factory: Any) -> tuple[list[str], list[str]] | None:

@@ -14,6 +14,10 @@ solved in the driver or through an executor. IK is seeded by the situation's con
 so the worlds are the same for any executor, worker count and order; only the driver reads and
 writes the cache, ``CACHE/goalsets/<key>.json`` keyed by the situation and the goal-set
 parameters.
+
+A fixed split (``situations_file:``, :mod:`harness.fixed_splits`) is not sampled: its worlds are
+the file's situations with the file's goals (no IK, no cache, never redrawn). Its situations keep
+their geometry, so their optimizer runs have the keys the same situations had when sampled.
 """
 
 from __future__ import annotations
@@ -296,11 +300,23 @@ def build_worlds(suite, robot, cache_dir: Path | str | None, splits: list[str] |
     from harness.world.situations import check_split
 
     names = list(splits or suite.used_splits())
-    for split in names:
+    fixed = {split: _fixed_worlds(suite, robot, split) for split in names if suite.splits[split].fixed}
+    sampled = [split for split in names if split not in fixed]
+    for split in sampled:
         check_split(split, suite.splits[split], robot)
-    targets = [(split, i) for split in names for i in range(suite.splits[split].count)]
+    targets = [(split, i) for split in sampled for i in range(suite.splits[split].count)]
     done = _build(suite, robot, targets, _goalset_cache(cache_dir), _solver(suite, robot, executor))
-    return {split: [done[(split, i)] for i in range(suite.splits[split].count)] for split in names}
+    return {split: fixed[split] if split in fixed else [done[(split, i)] for i in range(suite.splits[split].count)]
+            for split in names}
+
+
+def _fixed_worlds(suite, robot, split: str) -> list[World]:
+    """The worlds of a split read from a situations file (:func:`harness.fixed_splits.read_fixed`)."""
+    from harness.fixed_splits import fixed_goal_set, read_fixed
+
+    goal_spec = suite.task.goal_set
+    return [World(f.situation, f.situation.scene(), fixed_goal_set(f, robot, goal_spec))
+            for f in read_fixed(split, suite.splits[split], robot.name, robot.n_dof, goal_spec)]
 
 
 def build_world(suite, robot, split: str, index: int, cache_dir: Path | str | None) -> World:
@@ -308,6 +324,8 @@ def build_world(suite, robot, split: str, index: int, cache_dir: Path | str | No
     same cache), for the commands that show one situation (``inspect --situation``, ``render``)."""
     from harness.world.situations import check_split
 
+    if suite.splits[split].fixed:
+        return _fixed_worlds(suite, robot, split)[index]
     check_split(split, suite.splits[split], robot)
     done = _build(suite, robot, [(split, index)], _goalset_cache(cache_dir), _in_driver(robot))
     return done[(split, index)]
