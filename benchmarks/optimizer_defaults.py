@@ -1,8 +1,8 @@
 """How the Goal Set CHOMP defaults were chosen: quality and speed of parameter variants on sampled
 situations (the figures quoted in plugins/optimizers/README.md and the Chomp docstring).
 
-Situations: 16 from the default split (seed 1001) and 8 from a harder test-like split (seed 1003,
-larger start perturbation, targets further out, 3-5 clutter objects at 9-25 cm), 16 yaw samples,
+Situations: 16 from the default split (seed 1001) and 8 from a test-like split (seed 1003, larger
+start perturbation, fig9_main's test target region, 2-4 clutter objects), 16 yaw samples,
 every kept goal run from its straight line. Reported per variant: iterations (median, p90, max),
 solve wall time (median, includes the python-fcl check), the fraction of collision-free results,
 how often the cheapest goal's result is collision free, the per-situation cost spread
@@ -32,7 +32,8 @@ VARIANTS = {
     "ε 0.05": {"collision_clearance": 0.05},
     "ε 0.2": {"collision_clearance": 0.2},
     "no decay": {"learning_rate_decay": 1.0},
-    "tolerance 1e-4": {"convergence_tolerance": 1e-4, "max_iterations": 1000},
+    "tolerance 1e-3, 200 it (earlier default)": {"convergence_tolerance": 1e-3, "max_iterations": 200},
+    "no allowed contact (a = 1e-9)": {"target_approach_fraction": 1e-9},
 }
 
 
@@ -41,8 +42,8 @@ def problems():
     splits = [
         ("train", SplitSpec(count=16, seed=1001)),
         ("test", SplitSpec(count=8, seed=1003, start={"perturbation": 0.3},
-                           target={"x": [0.5, 0.7], "y": [-0.25, 0.25]},
-                           clutter={"count": [3, 5], "distance": [0.09, 0.25]})),
+                           target={"x": [0.44, 0.52], "y": [-0.05, 0.25]},
+                           clutter={"count": [2, 4], "size": [0.04, 0.12]})),
     ]
     out = []
     for name, spec in splits:
