@@ -33,7 +33,7 @@ VARIANTS = {
     "ε 0.2": {"collision_clearance": 0.2},
     "no decay": {"learning_rate_decay": 1.0},
     "tolerance 1e-3, 200 it (earlier default)": {"convergence_tolerance": 1e-3, "max_iterations": 200},
-    "no allowed contact (a = 1e-9)": {"target_approach_fraction": 1e-9},
+    "allowed contact only at the goal waypoint (a = 1e-9)": {"target_approach_fraction": 1e-9},
 }
 
 
