@@ -53,16 +53,17 @@ class Chomp(Optimizer):
     smoothness_cost_weight : float, default=0.003
         λ in U = λ f_prior + w f_obs. Measured: MoveIt's 0.1 (``chomp_planning.yaml``) lets
         the prior, which here is ½∫‖ξ'‖² over unit time (½‖goal - start‖² for a straight line),
-        pull goals into the table and the bottle: on 217 runs in 24 sampled situations
-        (``benchmarks/optimizer_defaults.py``) 0.003 gave 98 % collision-free results, 0.01 95 %,
-        0.1 75 %, while the goals' final costs still spread by a median 43 % per situation.
+        pull goals into the table and the bottle: on 213 runs in 24 sampled situations
+        (``benchmarks/optimizer_defaults.py``, 2026-12-14) 0.003 gave 97 % collision-free results,
+        0.01 96 %, 0.1 75 %, while the goals' final costs spread by a median 114 % per situation.
     obstacle_cost_weight : float, default=1.0
         w in U (MoveIt ``ChompParameters`` default: 1.0).
     collision_clearance : float, default=0.1
         ε of the obstacle potential, metres: a sphere closer than this to an obstacle costs.
         Measured (same runs): MoveIt's 0.2 makes every grasp pay for the table under the hand, so
-        goal costs spread only 14 % per situation (43 % at 0.1); 0.05 leaves more results in
-        collision (95 % free against 98 %).
+        goal costs spread only 33 % per situation (114 % at 0.1) and 25 % of the results collide;
+        0.05 gives as many collision-free results here (97 %) and a wider spread (196 %); 0.1 is
+        kept from the earlier measurement, where 0.05 left more results in collision.
     max_iterations : int, default=1000
         Update budget (MoveIt ``ChompParameters``: 50, panda ``chomp_planning.yaml``: 500). At the
         default tolerance runs from straight lines need 124 (median), 219 (90th percentile), 545
@@ -83,8 +84,8 @@ class Chomp(Optimizer):
         leaderboard has to resolve, and 1e-4 leaves 0.19 % (0.39 %).
     learning_rate_decay : float, default=0.5
         Factor applied to the learning rate whenever U rises (the η_t of paper eq. 2 growing):
-        without it runs that overshoot between obstacles oscillate until the budget (21 of 217
-        runs). 1.0 gives plain fixed-step CHOMP.
+        without it runs that overshoot between obstacles oscillate until the budget (8 of 213 runs
+        reach the 1000 iterations). 1.0 gives plain fixed-step CHOMP.
     include_target : bool, default=True
         Whether the target bottle is an obstacle of f_obs (the hand must not sweep through it).
     target_approach_fraction : float, default=0.2
