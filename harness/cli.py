@@ -8,7 +8,6 @@ import importlib
 import json
 import sys
 import warnings
-from pathlib import Path
 
 import click
 
