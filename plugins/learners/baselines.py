@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from harness_plugins.learners._common import clean_costs, situation_codes
+from harness_plugins.learners._common import clean_costs, failed_mask, situation_codes
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable, Learner
@@ -208,7 +208,8 @@ class NearestNeighbourGoal(_NearestSituation):
 class Oracle(Baseline):
     """The goal with the lowest final cost in the test situation (needs the outcomes; 0 % loss).
 
-    Failed runs count as worst."""
+    Failed and colliding runs are never chosen while the situation has a usable one (a failed run's
+    cleaned cost ties with the worst usable one, and a tie must not pick it)."""
 
     needs_outcomes = True
 
@@ -223,7 +224,7 @@ class Oracle(Baseline):
 
     def score(self, rows: GoalTable) -> np.ndarray:
         cost, keep = clean_costs(rows)
-        return np.where(keep, cost, np.inf)
+        return np.where(keep & ~failed_mask(rows), cost, np.inf)
 
     def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
         return Choice(row=_lowest(self.score(rows)), note="lowest final cost")

@@ -45,6 +45,16 @@ def test_oracle_chooses_the_lowest_final_cost_and_never_a_failed_run(tables):
         assert rows.frame["status"].iloc[row] == "converged"
 
 
+def test_oracle_never_picks_a_colliding_run_that_ties_with_the_only_usable_goal():
+    # a failed run's cleaned cost is its situation's worst usable cost: with one usable goal that
+    # is a tie, and the colliding run comes first (fig9_main's test/40 of replication 2 had this)
+    frame = pd.DataFrame({"situation_id": "s", "cost": [0.0293, 0.0292, 0.0400],
+                          "status": ["collision", "converged", "error"],
+                          "collision_free": [False, True, False], "x": [0.0, 1.0, 2.0]})
+    table = GoalTable(frame, ("x",))
+    assert Oracle().fit(table).choose(table, np.random.default_rng(0)).row == 1
+
+
 def test_oracle_when_every_run_failed_still_chooses_a_row():
     frame = pd.DataFrame({"situation_id": "s", "cost": [np.nan, np.nan], "status": ["error", "timeout"], "x": [0.0, 1.0]})
     assert Oracle().fit(GoalTable(frame, ("x",))).choose(GoalTable(frame, ("x",)), np.random.default_rng(0)).row == 0
