@@ -3,7 +3,7 @@ description: >
   The paper's main experiment (Fig. 9 left, §4.3): 90 training situations, a validation split for
   the data-efficient variants' hyper-parameters, and 108 test situations that differ from training
   in all three components (start configuration, target pose, clutter). Every learner in both
-  variants and every baseline. Ranges from geometry (docs/design.md, "Scenes from geometry"): the
+  variants and every baseline. Ranges from geometry (docs/design.md §13): the
   targets stand where the Panda reaches at least 75 % of the ring of grasps on an empty table
   (tools/reachability_map.py), the clutter beside the bottle blocks some grasp directions and
   leaves others free. Validation is as large as training, as the paper's protocol needs.
