@@ -10,7 +10,8 @@ members (``solve``; ``columns`` and ``compute``; ``fit`` and ``score`` or ``choo
 these optional members, each with the default that applies when a plugin does not define it. The
 core reads them only through the functions of this module (:func:`optimizer_warm_up`,
 :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
-:func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`), never by probing plugins itself.
+:func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`check_plugin_params`), never
+by probing plugins itself.
 
 ==========================  =========================  =========================================
 member                      default                    meaning
@@ -23,6 +24,12 @@ optimizer ``n_waypoints``   ``64``                     T of the trajectories ``s
                                                        features' straight lines have as many rows
 optimizer ``version``       ``"0"``                    part of every cache key: bump it when the
                                                        results change
+optimizer or feature        nothing checked            ``instance.check_params()`` raises
+``check_params``                                       ``ValueError`` naming a parameter whose value
+                                                       is unusable; ``harness validate`` calls it on
+                                                       the instance the suite's params build, so a
+                                                       bad value is a FILE:LINE:COL problem before
+                                                       any run
 learner ``variants``        ``(None,)``                the variants a suite may ask for
 learner                     ``{}``                     ``{param: [values]}`` the core searches on
 ``hyperparameter_grid``                                the validation split
@@ -362,6 +369,13 @@ def optimizer_warm_up(factory: Callable[..., Any]) -> Callable[[str], Any] | Non
     """The optimizer's ``warm_up(robot_name)``, or ``None`` when it has none."""
     hook = _member(factory, "warm_up", None)
     return hook if callable(hook) else None
+
+
+def check_plugin_params(instance: Any) -> None:
+    """Call the plugin instance's ``check_params()`` if it has one (raises ``ValueError``)."""
+    hook = _member(instance, "check_params", None)
+    if callable(hook):
+        hook()
 
 
 def optimizer_n_waypoints(optimizer: Any) -> int:

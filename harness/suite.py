@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import difflib
 import inspect
+import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -577,6 +578,23 @@ def _accepted_parameters(factory: Any) -> tuple[list[str], list[str]] | None:
     return names, required
 
 
+def _value_problems(doc: LoadedYaml, loc: tuple, what: str, factory: Any, params: Any,
+                    instance: Any = None) -> list[str]:
+    """The plugin's own check of its parameter values (``check_params``, harness.api), at the line of
+    the parameter its message names (else at the plugin's name)."""
+    from harness.api import check_plugin_params
+
+    params = params if isinstance(params, dict) else {}
+    try:
+        check_plugin_params(instance if instance is not None else factory(**params))
+    except Exception as exc:  # noqa: BLE001 - a third-party check may raise anything
+        message = str(exc)
+        named = [k for k in params if re.search(rf"(?<![\w.]){re.escape(str(k))}(?![\w])", message)]
+        where = doc.where(loc + (("params", named[0]) if named else ("plugin",)))
+        return [f"{where}: {what}: {message}"]
+    return []
+
+
 def _parameter_problems(doc: LoadedYaml, loc: tuple, what: str, factory: Any, params: Any,
                         supplied_by_core: tuple[str, ...] = ()) -> list[str]:
     """Every parameter the suite gives ``factory`` must be one it accepts (with "did you mean")."""
@@ -625,7 +643,11 @@ def _plugin_check(data: dict, doc: LoadedYaml, plugins) -> list[str]:
     if isinstance(opt, dict):
         e = entry("optimizers", opt.get("plugin"), ("optimizer", "plugin"))
         if e is not None:
-            problems += _parameter_problems(doc, ("optimizer",), f"optimizer {e.name!r}", e.factory,
+            found = _parameter_problems(doc, ("optimizer",), f"optimizer {e.name!r}", e.factory,
+                                        opt.get("params"))
+            problems += found
+            if not found:
+                problems += _value_problems(doc, ("optimizer",), f"optimizer {e.name!r}", e.factory,
                                             opt.get("params"))
 
     # features and their columns
@@ -652,6 +674,9 @@ def _plugin_check(data: dict, doc: LoadedYaml, plugins) -> list[str]:
             problems.append(f"{doc.where(loc + ('plugin',))}: feature plugin {e.name!r}: {exc}")
             instances.pop()
             complete = False
+            continue
+        problems += _value_problems(doc, loc, f"feature plugin {e.name!r}", e.factory, ref.get("params"),
+                                    instance=instances[-1][1])
     declared = [c for _, f in instances for c in f.columns]
     column_lists = [(("features", "columns"), feats.get("columns"))]
     column_lists += [(("experiments", j, "columns"), exp.get("columns")) for j, exp in _experiments(data)]

@@ -123,7 +123,8 @@ class MinimalFeatures(Feature):
         self.include_target = include_target
         self.approach_fraction = approach_fraction
 
-    def _check_params(self) -> None:
+    def check_params(self) -> None:
+        """Raise on a parameter value no situation could use (``harness validate`` calls this)."""
         if not self.clearance > 0:
             raise BadInputError(f"minimal features: clearance must be positive, got {self.clearance}")
         m = self.target_collision_window
@@ -146,7 +147,7 @@ class MinimalFeatures(Feature):
         from harness.world.potential import obstacle_potential
         from harness_plugins.features.sphere_distances import sphere_distances
 
-        self._check_params()
+        self.check_params()
         lines = np.asarray(context.straight_lines, dtype=float)
         G, T, n = lines.shape
         robot, scene = context.robot, context.scene

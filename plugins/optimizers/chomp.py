@@ -158,6 +158,32 @@ class Chomp(Optimizer):
         self.backend = backend
         self.fused = fused
 
+    def check_params(self) -> None:
+        """Raise ``ValueError`` naming the first parameter whose value no run could use
+        (``harness validate`` calls this on the suite's parameters, before any run)."""
+        positive = ("learning_rate", "collision_clearance", "convergence_tolerance", "joint_update_limit",
+                    "collision_check_step")
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        for name in ("smoothness_cost_weight", "obstacle_cost_weight"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise ValueError(f"{name} must be a non-negative number, got {value!r}")
+        for name, lowest in (("max_iterations", 1), ("n_waypoints", 3)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
+                raise ValueError(f"{name} must be an integer of at least {lowest}, got {value!r}")
+        d = self.learning_rate_decay
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 < d <= 1:
+            raise ValueError(f"learning_rate_decay must be in (0, 1], got {d!r}")
+        a = self.target_approach_fraction
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 < a <= 1:
+            raise ValueError(f"target_approach_fraction must be in (0, 1], got {a!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {self.backend!r}")
+
     # ------------------------------------------------------------------ pieces subclasses change
     def initial_trajectory(self, problem: Problem, init: np.ndarray | None = None) -> np.ndarray:
         """The straight line to ``problem.goal``, or ``init`` resampled to ``n_waypoints`` with its

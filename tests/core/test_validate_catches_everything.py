@@ -177,3 +177,22 @@ def test_harness_validate_and_run_print_every_problem_as_error_file_line_col_and
         assert "Did you mean 'n_waypoints'?" in lines[1]
     assert not calls.exists()  # no optimizer run was computed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["suite.yaml"]
+
+
+def test_an_unusable_parameter_value_is_a_problem_at_its_line(tmp_path):
+    """A right-named parameter with a value no run could use (each run would end in `error`) is
+    caught by the plugin's own ``check_params`` (harness.api), at the parameter's line."""
+    text = edit("params: {max_iterations: 10}", "params: {max_iterations: -1}")
+    text = edit("plugins: [{plugin: minimal}]", "plugins: [{plugin: minimal, params: {clearance: 0}}]", text)
+    found = problems(tmp_path, text)
+    assert any(p.startswith(at(text, 3, "max_iterations")) and "max_iterations must be an integer" in p
+               for p in found), found
+    assert any(p.startswith(at(text, 5, "clearance")) and "clearance must be positive" in p for p in found), found
+    # and the values are fine again once fixed
+    assert load_suite(_write(tmp_path, GOOD), plugins=get_plugin_manager()).optimizer.params == {"max_iterations": 10}
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "good.yaml"
+    path.write_text(text)
+    return path
