@@ -102,8 +102,9 @@ def situation_rng(seed: int, situation_id: str, *extra: int) -> np.random.Genera
     return np.random.default_rng(np.random.SeedSequence(key))
 
 
-def _successful(frame: pd.DataFrame) -> np.ndarray:
-    """Usable runs: not failed, finite cost, and collision-free when the table says."""
+def usable_runs(frame: pd.DataFrame) -> np.ndarray:
+    """Usable runs: not failed, finite cost, and collision-free when the table says (the runs
+    U_min is taken over, docs/design.md §9; the noise floor and tools/goal_spread.py use it too)."""
     status = frame["status"].astype(str).to_numpy()
     cost = frame["cost"].to_numpy(dtype=float)
     ok = ~np.isin(status, list(FAILED_STATUSES)) & np.isfinite(cost)
@@ -134,7 +135,7 @@ def _result_row(situation_id: str, **values: Any) -> dict[str, Any]:
 
 def exclusion_reason(frame: pd.DataFrame) -> str | None:
     """Why a situation cannot be scored (no usable goal, or a non-positive minimum), else None."""
-    ok = _successful(frame)
+    ok = usable_runs(frame)
     if not ok.any():
         return (f"{NO_USABLE_RUN}: every goal's run failed or collides ({len(frame)} goals): no minimum "
                 "cost, excluded from the metric")
@@ -153,7 +154,7 @@ def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner:
     reason = exclusion_reason(frame)
     if reason is not None:
         return _result_row(situation_id, excluded=True, note=reason, situation_key=key)
-    ok = _successful(frame)
+    ok = usable_runs(frame)
     costs = frame["cost"].to_numpy(dtype=float)
     min_cost, worst = float(costs[ok].min()), float(costs[ok].max())
 
@@ -425,7 +426,7 @@ def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
     for sid, frame in _situations(table):
         if exclusion_reason(frame) is not None:
             continue
-        ok = _successful(frame)
+        ok = usable_runs(frame)
         cost = frame["cost"].to_numpy(dtype=float)
         shown = _OfferedRows(frame, table.feature_columns, table.trajectory, table.extras)
         hidden = shown.without_outcomes()
@@ -584,7 +585,7 @@ def goal_count_curve(learner: Any, method: str, variant: str | None, test: GoalT
         for sid, frame in _situations(test):
             frame = frame.sort_values("yaw_index", kind="stable").reset_index(drop=True)
             sub = frame.iloc[_evenly_spaced(len(frame), n)].reset_index(drop=True)
-            ok = _successful(sub)
+            ok = usable_runs(sub)
             if not ok.any():
                 continue
             choice = learner.choose(_offered(learner, test, sub), situation_rng(seed, sid, n))
@@ -638,7 +639,7 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
                 notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
             else:
                 curves.append(curve)
-    no_usable = sum(exclusion_reason(frame) is not None and not _successful(frame).any()
+    no_usable = sum(exclusion_reason(frame) is not None and not usable_runs(frame).any()
                     for _, frame in _situations(test))
     if no_usable:
         notes.append(f"{no_usable} test situation(s) have no collision-free run: excluded from every method's score")

@@ -18,6 +18,7 @@ through the same store and executor as the experience, so they are cached like a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -38,21 +39,20 @@ def perturbed_line(start, goal, n_waypoints: int, amplitude: float, rng: np.rand
 
 @dataclass(frozen=True)
 class NoisePair:
-    situation_id: str
-    yaw_index: int
-    cost: float
-    init: np.ndarray
+    situation: Any          # harness.world.situations.Situation
+    goal: Any               # harness.world.goalset.Goal
+    cost: float             # the experience's final cost from the straight line
+    init: np.ndarray        # the bumped straight line to re-solve from
 
 
 def sample_pairs(runs: pd.DataFrame, worlds: dict, n_waypoints: int, n_pairs: int = DEFAULT_PAIRS,
                  amplitude: float = DEFAULT_AMPLITUDE, seed: int = 0) -> list[NoisePair]:
-    """Seeded pairs to re-solve: collision-free, non-failed runs from the straight line, each with
-    its perturbed initial trajectory (see the module docstring)."""
-    from harness.api import FAILED_STATUSES
+    """Seeded pairs to re-solve: usable runs (:func:`harness.evaluation.usable_runs`, cost > 0), each
+    with its perturbed initial trajectory (see the module docstring)."""
+    from harness.evaluation import usable_runs
 
     by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
-    ok = runs[runs["collision_free"].astype(bool) & ~runs["status"].astype(str).isin(list(FAILED_STATUSES))
-              & np.isfinite(runs["cost"].astype(float)) & (runs["cost"].astype(float) > 0)]
+    ok = runs[usable_runs(runs) & (runs["cost"].to_numpy(dtype=float) > 0)]
     ok = ok.sort_values(["situation_id", "yaw_index"]).reset_index(drop=True)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), _STREAM]))
     picks = rng.choice(len(ok), size=min(int(n_pairs), len(ok)), replace=False) if len(ok) else []
@@ -62,7 +62,7 @@ def sample_pairs(runs: pd.DataFrame, worlds: dict, n_waypoints: int, n_pairs: in
         w = by_id[str(row["situation_id"])]
         goal = next(g for g in w.goal_set.goals if g.yaw_index == int(row["yaw_index"]))
         init = perturbed_line(w.situation.start, goal.q, n_waypoints, amplitude, rng)
-        pairs.append(NoisePair(str(row["situation_id"]), int(row["yaw_index"]), float(row["cost"]), init))
+        pairs.append(NoisePair(w.situation, goal, float(row["cost"]), init))
     return pairs
 
 
@@ -91,14 +91,9 @@ def measure_noise_floor(runs: pd.DataFrame, worlds: dict, suite, opt_params: dic
     pairs = sample_pairs(runs, worlds, n_waypoints, n_pairs, amplitude, seed)
     if not pairs:
         return summarize(np.zeros(0), np.zeros(0), amplitude)
-    by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
     grasp_height = suite.task.goal_set.grasp_height
-    specs = []
-    for p in pairs:
-        w = by_id[p.situation_id]
-        goal = next(g for g in w.goal_set.goals if g.yaw_index == p.yaw_index)
-        specs.append(make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins,
-                               init=p.init))
+    specs = [make_spec(p.situation, p.goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=p.init)
+             for p in pairs]
     rows, _ = build_experience(specs, store, executor, progress=False, timeout_s=suite.execution.timeout_s,
                                retries=suite.execution.retries)
     by_key = rows.set_index("run_key")

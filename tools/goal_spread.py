@@ -1,8 +1,8 @@
 """How much the goal matters in a run: per split (and replication) the median over situations of the
 worst-to-best final-cost ratio of the usable goals, and random's expected loss over them.
 
-Usable: a run from the straight line that did not fail (no failed status, `collision` included),
-with a finite positive cost — the runs U_min is taken over (docs/design.md §9).
+Usable: a run from the straight line that :func:`harness.evaluation.usable_runs` accepts (the runs
+U_min is taken over, docs/design.md §9), with a positive cost.
 
     python tools/goal_spread.py runs/fig9_main
 """
@@ -13,20 +13,17 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from harness.api import FAILED_STATUSES
+from harness.evaluation import usable_runs
 
 
 def spread(runs: pd.DataFrame) -> pd.DataFrame:
     """One row per (replication, split): situations, mean usable goals, median max/min, E[random loss] %."""
     if "init" in runs.columns:
         runs = runs[runs["init"].astype(str) == "straight_line"]
-    free = runs["collision_free"].astype(str).str.lower().isin(["true", "1"])
-    cost = pd.to_numeric(runs["cost"], errors="coerce")
-    ok = runs[free & ~runs["status"].astype(str).isin(list(FAILED_STATUSES)) & np.isfinite(cost) & (cost > 0)].copy()
-    ok["cost"] = pd.to_numeric(ok["cost"])
+    runs = runs.assign(cost=pd.to_numeric(runs["cost"], errors="coerce"))
+    ok = runs[usable_runs(runs) & (runs["cost"].to_numpy(dtype=float) > 0)]
     keys = (["replication"] if "replication" in ok.columns else []) + ["split"]
     rows = []
     for key, g in ok.groupby(keys):

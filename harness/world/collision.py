@@ -399,22 +399,7 @@ class CollisionChecker:
         cleared = ok.all(axis=(0, 2))                                               # (T-1,)
         if self_collision and len(self._si):
             cleared &= self._self_pairs_cleared(traj, R, P, centers, cleared)
-        rows, times = [], []
-        last = -1
-        for k in np.nonzero(~cleared)[0]:
-            a, b = traj[k], traj[k + 1]
-            m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
-            if last != k:                      # the segment's first row, unless just added
-                rows.append(a[None])
-                times.append([k / n_seg])
-            t = np.arange(1, m)[:, None] / m
-            rows.append(a + t * (b - a))       # the same rows densify() makes
-            rows.append(b[None])
-            times.append((k + np.arange(1, m + 1) / m) / n_seg)
-            last = k + 1
-        if not rows:
-            return np.zeros((0, traj.shape[1])), np.zeros(0)
-        return np.vstack(rows), np.concatenate(times)
+        return _densified(traj, max_step, np.nonzero(~cleared)[0])
 
     def _self_pairs_cleared(self, traj, R, P, centers, wanted) -> np.ndarray:
         """(T-1,) whether no self-collision pair can touch anywhere on each segment.
@@ -488,17 +473,31 @@ def densify(trajectory, max_step: float, return_times: bool = False):
     traj = np.atleast_2d(np.asarray(trajectory, dtype=float))
     if max_step <= 0:
         raise ValueError("max_step must be positive")
-    n_seg = max(len(traj) - 1, 1)
-    rows = [traj[:1]]
-    times = [np.zeros(1)]
-    for k, (a, b) in enumerate(itertools.pairwise(traj)):
+    if len(traj) < 2:
+        dense, tau = traj.copy(), np.ones(len(traj))
+    else:
+        dense, tau = _densified(traj, max_step, range(len(traj) - 1))
+    return (dense, tau) if return_times else dense
+
+
+def _densified(traj: np.ndarray, max_step: float, segments) -> tuple[np.ndarray, np.ndarray]:
+    """The densified rows of the chosen ``segments`` (ascending indices k of [ξ_k, ξ_k+1]) of a
+    trajectory with at least two rows, and their τ: what :func:`densify` makes for those segments,
+    each segment's first row included unless the segment before it was chosen too."""
+    n_seg = len(traj) - 1
+    rows, times = [], []
+    last = -1
+    for k in segments:
+        a, b = traj[k], traj[k + 1]
         m = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+        if last != k:
+            rows.append(a[None])
+            times.append([k / n_seg])
         t = np.arange(1, m)[:, None] / m
         rows.append(a + t * (b - a))
         rows.append(b[None])            # exactly, not a + 1·(b - a)
         times.append((k + np.arange(1, m + 1) / m) / n_seg)
-    dense = np.vstack(rows)
-    if return_times:
-        tau = np.concatenate(times) if len(traj) > 1 else np.ones(1)
-        return dense, tau
-    return dense
+        last = k + 1
+    if not rows:
+        return np.zeros((0, traj.shape[1])), np.zeros(0)
+    return np.vstack(rows), np.concatenate(times)
