@@ -551,7 +551,10 @@ class DaskExecutor(Executor):
                 self.workers = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
             else:
                 self.workers = int(workers or os.cpu_count() or 1)
-                with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                # allowed-failures 0: retries are ours; worker-saturation 1.0: a worker holds only
+                # the item it runs, so a worker killed by one item takes no queued innocent with it
+                with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                      "distributed.scheduler.worker-saturation": 1.0}):
                     self.cluster = LocalCluster(
                         n_workers=self.workers, threads_per_worker=1, processes=True,
                         dashboard_address=None, host="127.0.0.1", scheduler_port=0,
