@@ -527,7 +527,9 @@ class DaskExecutor(Executor):
 
     The LocalCluster (one single-threaded worker process per core, loopback only, no dashboard)
     lives until :meth:`close`. Retries of crashed items are done here, so the LocalCluster is
-    started with ``allowed-failures = 0``; a remote scheduler applies its own setting first.
+    started with ``allowed-failures = 0`` and ``worker-saturation = 1.0`` (a worker holds only the
+    item it runs, so a crash is charged to that item alone); a remote scheduler applies its own
+    settings instead.
     A timed-out item's worker is restarted (its nanny starts a new process).
     """
 
