@@ -44,14 +44,15 @@ learner ``predict_cost``    ``score``                  predicted final cost per 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import numpy as np
-import pandas as pd
-from sklearn.base import BaseEstimator
 
-if TYPE_CHECKING:  # the world model is imported lazily: pinocchio is slow to import
+if TYPE_CHECKING:  # imported lazily: pinocchio is slow to import, pandas is needed only by a table's user
+    import pandas as pd
+
     from harness.world.goalset import GoalSet, GraspRegion
     from harness.world.robot import Robot
     from harness.world.scene import Scene
@@ -84,6 +85,53 @@ RESERVED_PREFIXES = ("desc_", "raw_", "situation_mean_")
 def reserved_column(name: str) -> bool:
     """Whether ``name`` is a column the core fills (identity, outcome or a reserved prefix)."""
     return not name or name in ID_COLUMNS or name in OUTCOME_COLUMNS or name.startswith(RESERVED_PREFIXES)
+
+
+# --------------------------------------------------------------------------------------------
+# scikit-learn's estimator API, with scikit-learn imported on first use
+# --------------------------------------------------------------------------------------------
+class Estimator:
+    """scikit-learn's estimator API (``get_params``, ``set_params``, ``repr``; ``sklearn.base.clone``
+    works on it) for the plugin base classes, without importing scikit-learn until it is used.
+
+    Why not ``sklearn.base.BaseEstimator`` as the base: importing it costs about 1.5 s (``sklearn.utils``
+    imports ``scipy.stats``), which every plugin module paid through this module, so that
+    ``harness validate`` — which never calls these methods — took 3 s (issue 19 item 2). The methods
+    are not rewritten here: each runs scikit-learn's own on a view of the object (:func:`_as_sklearn`),
+    so parameters, nested ``component__param`` names, ``clone`` and the repr are exactly scikit-learn's.
+    The one difference: ``isinstance(obj, BaseEstimator)`` is false; the harness never asks.
+    """
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The ``__init__`` keyword parameters and their values (``sklearn.base.BaseEstimator.get_params``)."""
+        return _as_sklearn(self).get_params(deep=deep)
+
+    def set_params(self, **params: Any) -> "Estimator":
+        """Set parameters, nested ones as ``component__param``; returns ``self`` (scikit-learn's)."""
+        _as_sklearn(self).set_params(**params)
+        return self
+
+    def __repr__(self) -> str:
+        return repr(_as_sklearn(self))
+
+
+@functools.cache
+def _sklearn_view_class(cls: type) -> type:
+    """``cls`` with ``sklearn.base.BaseEstimator`` ahead of it in the MRO, so BaseEstimator's methods
+    win over :class:`Estimator`'s delegating ones while everything else (``__init__``, whose signature
+    names the parameters; class defaults; properties) is ``cls``'s."""
+    from sklearn.base import BaseEstimator
+
+    return type(cls.__name__, (BaseEstimator, cls),
+                {"__module__": cls.__module__, "__qualname__": cls.__qualname__, "__doc__": cls.__doc__})
+
+
+def _as_sklearn(obj: Estimator) -> Any:
+    """A BaseEstimator that *is* ``obj``'s state: it shares ``obj.__dict__`` (the same dict object), so
+    what scikit-learn reads comes from ``obj`` and what ``set_params`` writes lands in ``obj``."""
+    view = object.__new__(_sklearn_view_class(type(obj)))
+    view.__dict__ = obj.__dict__
+    return view
 
 
 # --------------------------------------------------------------------------------------------
@@ -180,7 +228,7 @@ class OptimizerResult:
     cost_history: np.ndarray | None = None
 
 
-class Optimizer(BaseEstimator):
+class Optimizer(Estimator):
     """Base class for optimizers (scikit-learn style: ``__init__`` only stores keyword parameters).
 
     Subclasses set ``name`` and ``version`` (part of every cache key) and implement ``solve``.
@@ -228,7 +276,7 @@ class FeatureContext:
     straight_lines: np.ndarray
 
 
-class Feature(BaseEstimator):
+class Feature(Estimator):
     """Base class for feature plugins: ``columns`` names what ``compute`` returns.
 
     A column may not be a reserved name (:func:`reserved_column`: identity, outcome or a reserved
@@ -309,7 +357,7 @@ class Choice:
     probabilities: np.ndarray | None = None
 
 
-class Learner(BaseEstimator):
+class Learner(Estimator):
     """Base class for learners and baselines (scikit-learn style).
 
     Class attributes

@@ -12,23 +12,30 @@ so failed optimizer runs are handled the same way everywhere:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
-from sklearn.preprocessing import StandardScaler
 
 from harness.api import FAILED_STATUSES, GoalTable, Learner
+
+# pandas and scikit-learn are imported where a fit uses them: `harness validate` imports this module
+# (every learner's base) but never fits, and the two cost it 0.4 s and 1.5 s (issue 19 item 2).
+if TYPE_CHECKING:
+    from sklearn.preprocessing import StandardScaler
 
 
 def situation_codes(situation_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Integer code per row (situations numbered in order of first appearance) and the ids."""
+    import pandas as pd
+
     codes, uniques = pd.factorize(pd.Series(situation_ids), sort=False)
     return codes.astype(np.intp), np.asarray(uniques)
 
 
 def failed_mask(table: GoalTable) -> np.ndarray:
     """Rows whose run failed: a failed status, a cost that is not a finite number, or a collision."""
+    import pandas as pd
+
     frame = table.frame
     if "cost" not in frame.columns:
         raise ValueError("the training table has no 'cost' column: fit needs the optimizer outcomes")
@@ -53,6 +60,8 @@ def clean_costs(table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
     keep : (N,) bool
         True for rows of situations with at least one successful run.
     """
+    import pandas as pd
+
     failed = failed_mask(table)
     cost = pd.to_numeric(table.frame["cost"], errors="coerce").to_numpy(dtype=float)
     codes, uniques = situation_codes(table.situation_ids)
@@ -96,6 +105,8 @@ def padded_index(codes: np.ndarray, n_groups: int) -> np.ndarray:
 
 def fit_scaler(X: np.ndarray) -> StandardScaler:
     """Standardise with training statistics; a constant column is only centred."""
+    from sklearn.preprocessing import StandardScaler
+
     return StandardScaler().fit(X)
 
 

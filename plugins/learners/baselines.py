@@ -16,16 +16,22 @@ rescales a column within a situation and standardisation is increasing.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 from harness_plugins.learners._common import clean_costs, failed_mask, situation_codes
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable, Learner
 
+if TYPE_CHECKING:  # pandas is imported where a table is read: `harness validate` reads none
+    import pandas as pd
+
 
 def raw_column(frame: pd.DataFrame, column: str) -> np.ndarray:
     """The untransformed values of a feature column: ``raw_<column>`` if present, else ``column``."""
+    import pandas as pd
+
     for name in (f"raw_{column}", column):
         if name in frame.columns:
             return pd.to_numeric(frame[name], errors="coerce").to_numpy(dtype=float)

@@ -5,11 +5,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import scipy.optimize
 from harness_plugins.learners._common import CostRegressor, fit_scaler
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from threadpoolctl import ThreadpoolController
 
 from harness import hookimpl
@@ -29,17 +25,23 @@ def _one_blas_thread():
 
     ``threadpool_limits`` inspects every loaded shared library on each call (~3 ms), and
     :meth:`GaussianProcess.score` runs once per situation. The controller is built at the first
-    call, when numpy's and scipy's BLAS (imported with this module) are loaded: the libraries a GP
-    computes with, so the thread limit, and hence the numbers, are the same as before.
+    call, after importing what a GP computes with (scipy and scikit-learn, imported here rather than
+    with this module so that `harness validate` does not pay for them): numpy's and scipy's BLAS are
+    loaded then, so the thread limit, and hence the numbers, are the same as before.
     """
     global _BLAS_CONTROLLER
     if _BLAS_CONTROLLER is None:
+        import scipy.optimize  # noqa: F401 - loads scipy's BLAS before the controller lists libraries
+        import sklearn.gaussian_process  # noqa: F401
+
         _BLAS_CONTROLLER = ThreadpoolController()
     return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def _bounded_lbfgs(obj_func, initial_theta, bounds):
     """sklearn's default kernel optimizer with an iteration cap."""
+    import scipy.optimize
+
     result = scipy.optimize.minimize(
         obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds, options={"maxiter": MAX_KERNEL_ITER}
     )
@@ -115,6 +117,10 @@ class GaussianProcess(CostRegressor):
             return self._fit(table)
 
     def _fit(self, table: GoalTable) -> GaussianProcess:
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
         X, y = self._targets(table)
         rng = np.random.default_rng(self.random_state)
         if len(X) > self.max_samples:

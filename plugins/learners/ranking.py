@@ -10,7 +10,6 @@ from harness_plugins.learners._common import (
     padded_index,
     situation_codes,
 )
-from sklearn.svm import LinearSVC
 
 from harness import hookimpl
 from harness.api import GoalTable
@@ -88,6 +87,8 @@ class RankingLearner(GoalLearner):
         return cap
 
     def fit(self, table: GoalTable) -> RankingLearner:
+        from sklearn.svm import LinearSVC  # here, not at the top: `harness validate` never fits (issue 19)
+
         X = self._fit_features(table)
         gap_cap = self._gap_cap()
         cost, keep = clean_costs(table)

@@ -10,7 +10,6 @@ from harness_plugins.learners._common import (
     situation_codes,
     situation_minimum,
 )
-from sklearn.svm import LinearSVC
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable
@@ -84,6 +83,8 @@ class SvmLearner(GoalLearner):
         return cost <= best + np.abs(best) * pct / 100.0
 
     def fit(self, table: GoalTable) -> SvmLearner:
+        from sklearn.svm import LinearSVC  # here, not at the top: `harness validate` never fits (issue 19)
+
         X = self._fit_features(table)
         cost, keep = clean_costs(table)
         if not keep.any():
