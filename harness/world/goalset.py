@@ -131,9 +131,9 @@ def _reason_of(hit: list[str]) -> str:
 
 
 def _collision_reason(checker: CollisionChecker, q) -> str | None:
-    # a goal: the hand and fingers may touch the target they grasp (harness.world.contact)
-    if not checker.in_collision(q, allow_target_contact=True):
-        return None
+    """Why a colliding goal configuration ``q`` collides: the scene primitive a link touches (the
+    hand and fingers may touch the target they grasp, harness.world.contact), else
+    ``self_collision``."""
     hit = checker.colliding_objects(q, allow_target_contact=True)
     if hit:
         return _reason_of(hit)
@@ -203,9 +203,10 @@ def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker, yaw:
 
 
 def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds,
-               flips=(False, True)) -> tuple[np.ndarray | None, str | None]:
+               flips=(False, True), need_reason: bool = True) -> tuple[np.ndarray | None, str | None]:
     """A collision-free IK solution at ``yaw`` from the first seed that gives one, or None and
-    the first collision met (None if IK never converged)."""
+    the first collision met (None if IK never converged, or if not ``need_reason``: the caller
+    already has a reason, so naming the collision, which costs two more checks, is skipped)."""
     reason = None
     for q0 in seeds:
         # try first the hand orientation the seed is nearer to
@@ -216,10 +217,11 @@ def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float
                            max_iterations=IK_MAX_ITERATIONS, stall_window=IK_STALL_WINDOW)
             if not res.success or np.linalg.norm(region.residual(robot, res.q)) >= RESIDUAL_TOL:
                 continue
-            why = _collision_reason(checker, res.q)
-            if why is None:
+            # a goal: the hand and fingers may touch the target they grasp (harness.world.contact)
+            if not checker.in_collision(res.q, allow_target_contact=True):
                 return res.q, None
-            reason = reason or why
+            if reason is None and need_reason:   # only the first collision met is reported
+                reason = _collision_reason(checker, res.q)
     return None, reason
 
 
@@ -275,14 +277,14 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
         if not flips:
             dropped[k] = reason or "unreachable"
             continue
-        q, why = solve_goal(robot, region, checker, float(yaw), first, flips)
+        q, why = solve_goal(robot, region, checker, float(yaw), first, flips, need_reason=reason is None)
         if q is not None:
             solved[k] = q
         else:
             pending[k] = (flips, reason or why)
     for k, (flips, reason) in pending.items():
         seeds = _nearest_solved(solved, k, n_yaw) + list(random_seeds(robot, k, ik_restarts - 2, seed))
-        q, why = solve_goal(robot, region, checker, float(yaws[k]), seeds, flips)
+        q, why = solve_goal(robot, region, checker, float(yaws[k]), seeds, flips, need_reason=reason is None)
         if q is not None:
             solved[k] = q
         else:

@@ -8,6 +8,7 @@ An attempt that stops improving gives up early, so unreachable targets cost litt
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,27 +44,29 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
     model, data = robot.model, robot.data
     fid = robot._grasp_fid if frame is None else robot.model.getFrameId(frame)
     oMdes = pin.SE3(np.asarray(R_target, dtype=float), np.asarray(p_target, dtype=float))
-    q = np.clip(np.asarray(q0, dtype=float), robot.lower, robot.upper)
+    lower, upper = robot.lower, robot.upper
+    # np.minimum(np.maximum(.)) is np.clip without its wrapper's overhead (same values)
+    q = np.minimum(np.maximum(np.asarray(q0, dtype=float), lower), upper)
     history: list[float] = []
-    eye6 = np.eye(6)
     err_norm = np.inf
     for it in range(max_iterations):
         pin.computeJointJacobians(model, data, q)   # also does the forward kinematics
-        oMf = pin.updateFramePlacement(model, data, fid)
-        fMd = oMf.actInv(oMdes)
+        fMd = pin.updateFramePlacement(model, data, fid).actInv(oMdes)
         err = pin.log6(fMd).vector
-        err_norm = float(np.linalg.norm(err))
+        err_norm = math.sqrt(err @ err)             # np.linalg.norm's own formula
         if err_norm < tol:
             return IKResult(q, err_norm, it, True)
         history.append(err_norm)
         if len(history) > stall_window and err_norm > 0.99 * history[-stall_window - 1]:
             break
-        # d err / d q (the sign convention of pinocchio's inverse-geometry example)
-        J = -pin.Jlog6(fMd.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
-        dq = -J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
-        step = np.abs(dq).max()
+        # Jn = -d err / d q (the sign convention of pinocchio's inverse-geometry example);
+        # dq = -J^T (J J^T + λI)^-1 e with J = -Jn, every product the same as with J itself
+        Jn = pin.Jlog6(fMd.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
+        A = Jn @ Jn.T
+        A.flat[::7] += damping                      # + λI
+        dq = Jn.T @ np.linalg.solve(A, err)
+        step = max(dq.max(), -dq.min())             # |dq|_inf
         if step > max_step:
             dq *= max_step / step
-        q = np.clip(q + dq, robot.lower, robot.upper)
+        q = np.minimum(np.maximum(q + dq, lower), upper)
     return IKResult(q, err_norm, len(history), False)
-
