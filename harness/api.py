@@ -103,10 +103,10 @@ class Estimator:
     """
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The ``__init__`` keyword parameters and their values (``sklearn.base.BaseEstimator.get_params``)."""
+        """The ``__init__`` keyword parameters and their values (BaseEstimator.get_params)."""
         return _as_sklearn(self).get_params(deep=deep)
 
-    def set_params(self, **params: Any) -> "Estimator":
+    def set_params(self, **params: Any) -> Estimator:
         """Set parameters, nested ones as ``component__param``; returns ``self`` (scikit-learn's)."""
         _as_sklearn(self).set_params(**params)
         return self

@@ -19,12 +19,13 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from harness.api import ID_COLUMNS, OUTCOME_COLUMNS, RESERVED_PREFIXES, Feature, FeatureContext, reserved_column
 from harness.errors import BadInputError
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # pandas is imported where a table is built: `harness validate` builds none (issue 19)
+    import pandas as pd
+
     from harness.world.goalset import GoalSet
     from harness.world.robot import Robot
     from harness.world.scene import Scene
@@ -147,6 +148,8 @@ def compute_situation_features(
     :class:`~harness.errors.BadInputError` naming the plugin, the column and the situation; an
     exception inside a plugin propagates with a note saying which plugin and situation.
     """
+    import pandas as pd
+
     columns = plugin_columns(feature_plugins)
     sid = situation.situation_id
     goals = list(goal_set.goals)
@@ -201,6 +204,8 @@ def build_feature_table(
     ``items`` yields ``(situation, scene, goal_set)``. Every situation must have a descriptor of
     the same length (they do for one robot); a mismatch is an error rather than a NaN column.
     """
+    import pandas as pd
+
     frames: list[pd.DataFrame] = []
     desc_len: int | None = None
     first_sid = ""
@@ -275,6 +280,8 @@ def domain_adapt(
     learner_columns : list of str
         ``columns`` followed by the appended situation-mean columns.
     """
+    import pandas as pd
+
     columns = list(columns)
     outcomes = [c for c in columns if reserved_column(c)]
     if outcomes:
