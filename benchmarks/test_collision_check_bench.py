@@ -1,10 +1,13 @@
 """The python-fcl check of a final trajectory: the full dense check against the culled one (issue 19
 item 1), on the final trajectories of Goal Set CHOMP runs in the benchmarks' cluttered scene.
 
-- ``test_check_full``: every row of ``densify(trajectory, 0.02)`` through the broad and narrow phase
-  (the plain reference: what the check did before the culling).
-- ``test_check_culled``: :meth:`CollisionChecker.trajectory_first_contact`, which densifies only the
-  segments the grown spheres cannot clear (same verdict, tested in tests/world/test_allowed_contact.py).
+- ``test_check_full``: every row of ``densify(trajectory, 0.02)`` through the numpy broad phase and
+  the narrow phase (the plain reference: what the check did before any culling).
+- ``test_check_culled_numpy``: the numpy culling (``harness.world.collision_reference``), which
+  densifies only the segments the grown spheres cannot clear -- the fast path before issue 19.
+- ``test_check_culled``: :meth:`CollisionChecker.trajectory_first_contact`, the same culling compiled
+  (``harness.world.cull``) with runs of segments cleared by one hull distance (same verdict as the
+  full check, tested in tests/world/test_allowed_contact.py).
 
 The summary prints the speed-up and the share of a Goal Set CHOMP run the culled check takes
 (target: at most 25 %). Run with ``python -m pytest benchmarks/test_collision_check_bench.py
@@ -22,6 +25,7 @@ from harness_plugins.optimizers.goalset_chomp import GoalSetChomp
 
 from harness.api import Problem
 from harness.world.collision import CollisionChecker, densify
+from harness.world.collision_reference import ReferenceCollisionChecker
 from harness.world.contact import in_approach
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
@@ -40,6 +44,12 @@ def finals(cluttered_scene):
     return checker, [r.trajectory for r in results], opt.target_approach_fraction
 
 
+@pytest.fixture(scope="module")
+def reference(finals):
+    checker = finals[0]
+    return ReferenceCollisionChecker(checker.robot, checker.scene)
+
+
 def _full(checker, traj, approach_fraction):
     dense, tau = densify(traj, 0.02, return_times=True)
     return checker.first_collision(dense, True, True, in_approach(tau, approach_fraction))
@@ -51,9 +61,15 @@ def _cycle(benchmark, fn, key):
     RESULTS[key] = 1e3 * benchmark.stats.stats.median
 
 
-def test_check_full(benchmark, finals):
-    checker, trajs, a = finals
-    _cycle(benchmark, lambda i: _full(checker, trajs[i % len(trajs)], a), "full_ms")
+def test_check_full(benchmark, finals, reference):
+    _, trajs, a = finals
+    _cycle(benchmark, lambda i: _full(reference, trajs[i % len(trajs)], a), "full_ms")
+
+
+def test_check_culled_numpy(benchmark, finals, reference):
+    _, trajs, a = finals
+    _cycle(benchmark, lambda i: reference.trajectory_first_contact(trajs[i % len(trajs)], 0.02, approach_fraction=a),
+           "culled_numpy_ms")
 
 
 def test_check_culled(benchmark, finals):
@@ -62,11 +78,11 @@ def test_check_culled(benchmark, finals):
            "culled_ms")
 
 
-def test_verdicts_agree(finals):
+def test_verdicts_agree(finals, reference):
     checker, trajs, a = finals
     for traj in trajs:
         dense, tau = densify(traj, 0.02, return_times=True)
-        row = _full(checker, traj, a)
+        row = _full(reference, traj, a)
         got = checker.trajectory_first_contact(traj, 0.02, approach_fraction=a)[0]
         assert got == (None if row < 0 else float(tau[row]))
 
@@ -76,7 +92,9 @@ def _summary():
     yield
     if {"full_ms", "culled_ms"} <= RESULTS.keys():
         t0 = time.strftime("%Y-%m-%d %H:%M")
-        print(f"\n[{t0}] final-trajectory check: full {RESULTS['full_ms']:.2f} ms, culled "
-              f"{RESULTS['culled_ms']:.2f} ms median ({RESULTS['full_ms'] / RESULTS['culled_ms']:.1f}x); "
+        numpy = RESULTS.get("culled_numpy_ms", float("nan"))
+        print(f"\n[{t0}] final-trajectory check: full {RESULTS['full_ms']:.2f} ms, culled (numpy) {numpy:.2f} ms, "
+              f"culled (compiled) {RESULTS['culled_ms']:.2f} ms median ({RESULTS['full_ms'] / RESULTS['culled_ms']:.1f}x "
+              f"the full check, {numpy / RESULTS['culled_ms']:.1f}x the numpy culling); "
               f"a whole Goal Set CHOMP run {RESULTS.get('run_ms', float('nan')):.1f} ms median, so the "
               f"check is {100 * RESULTS['culled_ms'] / RESULTS.get('run_ms', float('nan')):.0f} % of it")

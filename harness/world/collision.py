@@ -25,6 +25,7 @@ import itertools
 import fcl
 import numpy as np
 
+from harness.world import cull
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, in_approach
 from harness.world.meshes import link_hulls
 from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf, primitives_to_arrays
@@ -100,6 +101,13 @@ class RobotGeometry:
             np.max(np.linalg.norm(self.sphere_local[self.sphere_link == k] - self.link_ball_local[k], axis=1)
                    + self.sphere_bound[self.sphere_link == k]) for k in range(len(self.links))])
         self.link_ball_motion = self._motion_bound(np.arange(len(self.links)), self.link_ball_local)
+        # the compiled kernels' views: one dtype and layout each (one numba specialisation)
+        c = lambda a, dtype=np.float64: np.ascontiguousarray(a, dtype=dtype)
+        ch = robot.chain
+        self._chain = (c(ch.parent, np.int64), c(ch.placement), c(ch.axis))
+        self._k_link_joint, self._k_link_place = c(self._link_joint, np.int64), c(self._link_place)
+        self._k_sphere_link, self._k_sphere_local = c(self.sphere_link, np.int64), c(self.sphere_local)
+        self._k_link_start = c(np.append(self.link_start, len(self.sphere_link)), np.int64)
 
     def _motion_bound(self, link, local) -> np.ndarray:
         """(n, P) ρ[k, p], an upper bound on the distance of point p (``local`` (P,3) in the frame of
@@ -140,6 +148,17 @@ class RobotGeometry:
             joint[i + 1] = joint[ch.parent[i] + 1] @ ch.placement[i] @ rot
         M = (joint[self._link_joint + 1] @ self._link_place[:, None]).transpose(1, 0, 2, 3)
         return M[..., :3, :3], M[..., :3, 3]
+
+    def frames(self, Q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Link rotations (T,L,3,3), positions (T,L,3) and grown-sphere centres (T,S,3) for every
+        row of ``Q`` (T,n): :meth:`poses` and :meth:`sphere_centers` in one compiled pass
+        (:func:`harness.world.cull.link_frames`)."""
+        Q = np.ascontiguousarray(np.atleast_2d(Q), dtype=np.float64)
+        T, L, S = len(Q), len(self.links), len(self.sphere_link)
+        R, P, X = np.empty((T, L, 3, 3)), np.empty((T, L, 3)), np.empty((T, S, 3))
+        cull.link_frames(Q, *self._chain, self._k_link_joint, self._k_link_place, self._k_sphere_link,
+                         self._k_sphere_local, R, P, X)
+        return R, P, X
 
     def sphere_centers(self, R: np.ndarray, P: np.ndarray) -> np.ndarray:
         """World centres (T,S,3) of the broad-phase spheres from link poses (T,L,...)."""
@@ -214,6 +233,24 @@ class CollisionChecker:
         ball_reach = g.link_ball_motion + g.link_ball_radius[None, :]
         self._ball_pair_reach = self._pair_joints * (ball_reach[:, self._pair_index[:, 0]]
                                                      + ball_reach[:, self._pair_index[:, 1]]).T
+        # the compiled broad phase's arguments (harness.world.cull), one dtype and layout each
+        f = lambda a: np.ascontiguousarray(a, dtype=np.float64)
+        i = lambda a: np.ascontiguousarray(a, dtype=np.int64)
+        a, b = self._box_arrays, self._cyl_arrays
+        self._k_scene = (f(a.box_rotation), f(a.box_position), f(a.box_half),
+                         f(np.linalg.norm(a.box_half, axis=1)), f(b.cyl_rotation), f(b.cyl_position),
+                         f(b.cyl_radius), f(b.cyl_half_height), f(np.hypot(b.cyl_radius, b.cyl_half_height)))
+        self._k_prim_of = i(self._prim_order)
+        self._k_target_row = int(np.nonzero(self._prim_order == self._target)[0][0])
+        self._k_pairs = (i(self._pair_index[:, 0]), i(self._pair_index[:, 1]), f(g.link_ball_local),
+                         f(g.link_ball_radius))
+        self._k_sphere_pairs = (i(self._pair_start), i(self._pair_end), i(self._si), i(self._sj),
+                                f(self._bound_ij))
+        self._k_reach = (f(self._ball_pair_reach), f(self._sphere_pair_reach), f(self._pair_joints),
+                         f(g.motion_bound + g.sphere_bound[None, :]))
+        self._k_allowed_links = np.ascontiguousarray(g.allowed_links, dtype=np.bool_)
+        self._k_allowed_spheres = np.ascontiguousarray(g.allowed_links[g.sphere_link], dtype=np.bool_)
+        self._k_bound, self._k_motion = f(g.sphere_bound), f(g.motion_bound)
 
     # --------------------------------------------------------------------- broad phase
     def _prim_distances(self, points: np.ndarray) -> np.ndarray:
@@ -234,23 +271,20 @@ class CollisionChecker:
         """Link poses and candidate pairs for rows of Q: scene (P,T,L) and self (T,pairs).
 
         ``allow_target_contact`` (bool, or (T,) bool per row): rows where the allowed links' contact
-        with the target is no collision, so those pairs are never candidates."""
+        with the target is no collision, so those pairs are never candidates. A (primitive, link)
+        is a candidate where one of the link's grown spheres reaches the primitive (exact SDF), a
+        link pair where two of their grown spheres overlap (:func:`harness.world.cull.broad_phase`;
+        ``harness.world.collision_reference`` has the numpy original)."""
         g = self.geometry
-        R, P = g.poses(Q)
-        centers = g.sphere_centers(R, P)                                  # (T,S,3)
-        T, S = centers.shape[:2]
-        clear = self._prim_distances(centers.reshape(-1, 3)).reshape(-1, T, S) - g.sphere_bound
-        near_scene = np.minimum.reduceat(clear, g.link_start, axis=2) <= 0.0      # (P,T,L)
-        if not include_target:
-            near_scene[self._target] = False
-        allow = np.broadcast_to(np.asarray(allow_target_contact, dtype=bool), (T,))
-        if allow.any() and g.allowed_links.any():
-            near_scene[self._target][np.ix_(allow, g.allowed_links)] = False
-        near_self = np.zeros((T, len(self._pairs)), dtype=bool)
-        if self_collision and len(self._si):
-            diff = centers[:, self._si] - centers[:, self._sj]
-            gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij      # (T, sphere pairs)
-            near_self = np.minimum.reduceat(gap, self._pair_start, axis=1) <= 0.0
+        R, P, X = g.frames(Q)
+        T = len(X)
+        allow = np.ascontiguousarray(np.broadcast_to(np.asarray(allow_target_contact, dtype=bool), (T,)))
+        near_scene = np.empty((len(self.prims), T, len(g.links)), dtype=np.bool_)
+        near_self = np.empty((T, len(self._pairs)), dtype=np.bool_)
+        cull.broad_phase(X, self._k_bound, g._k_sphere_link, *self._k_scene, self._k_prim_of, self._target,
+                         bool(include_target), allow, self._k_allowed_links, R, P, self._k_pairs[2],
+                         self._k_pairs[3], self._k_pairs[0], self._k_pairs[1], *self._k_sphere_pairs,
+                         bool(self_collision and len(self._si)), near_scene, near_self)
         return R, P, near_scene, near_self
 
     def _narrow(self, R, P, near_scene, near_self, first: bool) -> tuple[list[int], list[tuple[str, str]]]:
@@ -375,79 +409,93 @@ class CollisionChecker:
         clearance anywhere on the segment is at least (c_t + c_t+1 - D) / 2 > 0. The same holds for
         self-collision pairs, with the motion of one link relative to the other
         (:meth:`_self_pairs_cleared`). Every densified row of a cleared segment would
-        pass the check, so the verdict and the first contact are those of the full dense check."""
+        pass the check, so the verdict and the first contact are those of the full dense check.
+        (Compiled: :func:`harness.world.cull.scene_segments`; the numpy original is
+        ``harness.world.collision_reference``.)"""
         g = self.geometry
-        traj = np.atleast_2d(np.asarray(trajectory, dtype=float))
+        traj = np.ascontiguousarray(np.atleast_2d(trajectory), dtype=np.float64)
         if max_step <= 0:
             raise ValueError("max_step must be positive")
         n_seg = len(traj) - 1
         if n_seg < 1:
             return traj.copy(), np.ones(len(traj))
-        R, P = g.poses(traj)
-        centers = g.sphere_centers(R, P)                                            # (T,S,3)
-        T, S = centers.shape[:2]
-        clear = self._prim_distances(centers.reshape(-1, 3)).reshape(-1, T, S) - g.sphere_bound  # (P,T,S)
-        travel = np.abs(np.diff(traj, axis=0)) @ g.motion_bound                     # (T-1,S)
-        ok = ((clear[:, :-1] > 0) & (clear[:, 1:] > 0) & (clear[:, :-1] + clear[:, 1:] > travel[None]))
-        if not include_target:
-            ok[self._target] = True
-        if approach_fraction is not None:
-            tau_w = np.arange(T) / n_seg
-            both = in_approach(tau_w[:-1], approach_fraction) & in_approach(tau_w[1:], approach_fraction)
-            allowed_spheres = g.allowed_links[g.sphere_link]
-            ok[self._target][np.ix_(both, allowed_spheres)] = True
-        cleared = ok.all(axis=(0, 2))                                               # (T-1,)
-        if self_collision and len(self._si):
-            cleared &= self._self_pairs_cleared(traj, R, P, centers, cleared)
+        R, P, X = g.frames(traj)
+        dq = np.abs(np.diff(traj, axis=0))
+        if approach_fraction is None:
+            both = np.zeros(n_seg, dtype=np.bool_)
+        else:
+            inside = in_approach(np.arange(len(traj)) / n_seg, approach_fraction)
+            both = np.ascontiguousarray(inside[:-1] & inside[1:])
+        cleared = np.empty(n_seg, dtype=np.bool_)
+        cull.scene_segments(X, dq, self._k_motion, self._k_bound, *self._k_scene, self._k_target_row,
+                            bool(include_target), both, self._k_allowed_spheres, cleared)
+        if self_collision and len(self._si) and cleared.any():
+            cleared &= self._self_pairs_cleared(R, P, X, dq, cleared)
         return _densified(traj, max_step, np.nonzero(~cleared)[0])
 
-    def _self_pairs_cleared(self, traj, R, P, centers, wanted) -> np.ndarray:
-        """(T-1,) whether no self-collision pair can touch anywhere on each segment.
+    def _self_pairs_cleared(self, R, P, X, dq, wanted) -> np.ndarray:
+        """(T-1,) whether no self-collision pair can touch anywhere on each ``wanted`` segment
+        (the segments the scene test cleared; the others come out False).
 
-        First by the grown spheres as for the scene; a link pair whose grown spheres overlap
-        (links next to each other at the wrist do in every configuration) is then cleared by the
-        exact distance of its two hulls at the segment's ends (python-fcl), against how far any
-        point of either hull can travel (a hull point lies in one of its link's grown spheres, so
-        it is at most ρ + bound from each joint's origin). Before the spheres each link pair is
-        tried as two balls around its links' grown spheres. ``wanted`` (T-1,) marks the segments
-        still worth clearing (the scene test cleared them); hull distances are computed only there."""
+        First each link pair as two balls around its links' grown spheres, then by their grown
+        sphere pairs, both against the relative motion of the two links
+        (:func:`harness.world.cull.self_segments`). A link pair whose grown spheres overlap (links
+        next to each other at the wrist do in every configuration) is then cleared by the exact
+        distance d of its two hulls (python-fcl) against ``moves``, how far any point of either
+        hull can travel relative to the other along a segment (a hull point lies in one of its
+        link's grown spheres, so it is at most ρ + bound from each joint's origin): along the path
+        from a row with d > 0 the distance stays positive while the summed moves stay below d, so
+        one distance clears a run of segments; a segment it cannot reach is cleared by the
+        distances at both its ends, d_t + d_t+1 > moves_t."""
+        T = len(X)
+        n_pairs = len(self._pairs)
+        ok = np.empty((T - 1, n_pairs), dtype=np.bool_)
+        moves = np.zeros((T - 1, n_pairs))
+        a, b, ball_local, ball_radius = self._k_pairs
+        ball_reach, sphere_reach, pair_joints, hull_reach = self._k_reach
+        cull.self_segments(R, P, X, dq, np.ascontiguousarray(wanted), a, b, ball_local, ball_radius, ball_reach,
+                           *self._k_sphere_pairs, sphere_reach, pair_joints, hull_reach,
+                           self.geometry._k_link_start, ok, moves)
+        todo = wanted[:, None] & ~ok
+        for n in np.nonzero(todo.any(axis=0))[0]:
+            ok[:, n] |= self._hull_cleared(n, R, P, todo[:, n], moves[:, n])
+        return ok.all(axis=1)
+
+    def _hull_cleared(self, n: int, R, P, todo, moves) -> np.ndarray:
+        """(T-1,) the ``todo`` segments link pair ``n`` provably does not touch on, from the exact
+        distances of its hulls at as few rows as the bound of :meth:`_self_pairs_cleared` needs."""
         g = self.geometry
-        dq = np.abs(np.diff(traj, axis=0))                                                  # (T-1, n)
-        # coarse: one ball per link, relative motion only
-        balls = np.einsum("tlij,lj->tli", R, g.link_ball_local) + P                        # (T, L, 3)
-        a, b = self._pair_index[:, 0], self._pair_index[:, 1]
-        ball_gap = (np.linalg.norm(balls[:, a] - balls[:, b], axis=2)
-                    - g.link_ball_radius[a] - g.link_ball_radius[b])                        # (T, link pairs)
-        ball_travel = dq @ self._ball_pair_reach.T                                          # (T-1, link pairs)
-        ok_pairs = (ball_gap[:-1] > 0) & (ball_gap[1:] > 0) & (ball_gap[:-1] + ball_gap[1:] > ball_travel)
-        # fine: the grown spheres of the link pairs the balls do not clear
-        close = np.nonzero(~ok_pairs.all(axis=0))[0]
-        if len(close):
-            sel = np.concatenate([np.arange(self._pair_start[n], self._pair_end[n]) for n in close])
-            diff = centers[:, self._si[sel]] - centers[:, self._sj[sel]]
-            gap = np.sqrt(np.einsum("tki,tki->tk", diff, diff)) - self._bound_ij[sel]
-            pair_travel = dq @ self._sphere_pair_reach[sel].T
-            ok = (gap[:-1] > 0) & (gap[1:] > 0) & (gap[:-1] + gap[1:] > pair_travel)
-            starts = np.concatenate([[0], np.cumsum([self._pair_end[n] - self._pair_start[n] for n in close])[:-1]])
-            ok_pairs[:, close] |= np.logical_and.reduceat(ok, starts, axis=1)
-        doubtful = np.nonzero(~ok_pairs.all(axis=0))[0]
-        if len(doubtful):
-            hull_reach = g.motion_bound + g.sphere_bound[None, :]                          # (n, S)
-            req = fcl.DistanceRequest()
-            for n in doubtful:
-                i, j = self._pairs[n]
-                rel = dq * self._pair_joints[n]
-                reach_i = rel @ hull_reach[:, g.sphere_link == i]                         # (T-1, S_i)
-                reach_j = rel @ hull_reach[:, g.sphere_link == j]
-                moves = reach_i.max(axis=1) + reach_j.max(axis=1)
-                # hull distances only where they can still clear a segment the scene test cleared
-                todo = wanted & ~ok_pairs[:, n]
-                dist = np.full(len(traj), -np.inf)
-                for t in np.nonzero(np.append(todo, False) | np.insert(todo, 0, False))[0]:
-                    g.place(R[t], P[t], (i, j))
-                    dist[t] = fcl.distance(g.objects[i], g.objects[j], req, fcl.DistanceResult())
-                ok_pairs[:, n] |= (dist[:-1] > 0) & (dist[1:] > 0) & (dist[:-1] + dist[1:] > moves)
-        return ok_pairs.all(axis=1)
+        i, j = self._pairs[n]
+        oi, oj = g.objects[i], g.objects[j]
+        req = fcl.DistanceRequest()
+        dist: dict[int, float] = {}
+
+        def at(t: int) -> float:
+            if t not in dist:
+                oi.setTransform(fcl.Transform(R[t, i], P[t, i]))
+                oj.setTransform(fcl.Transform(R[t, j], P[t, j]))
+                dist[t] = fcl.distance(oi, oj, req, fcl.DistanceResult())
+            return dist[t]
+
+        out = np.zeros(len(todo), dtype=bool)
+        t = 0
+        while t < len(todo):
+            if not todo[t]:
+                t += 1
+                continue
+            d = at(t)
+            if d > 0.0:
+                travelled, e = 0.0, t
+                while e < len(todo) and travelled + moves[e] < d:
+                    travelled += moves[e]
+                    out[e] = True
+                    e += 1
+                if e > t:
+                    t = e
+                    continue
+                out[t] = at(t + 1) > 0.0 and d + dist[t + 1] > moves[t]
+            t += 1
+        return out
 
     def min_distance(self, q, include_target: bool = True) -> float:
         """Smallest signed distance between any link hull and any scene primitive, m

@@ -281,7 +281,8 @@ class Chomp(Optimizer):
 
 
 def warm_up(robot_name: str = "panda") -> float:
-    """Compile the numba kernels of both optimizers, or load them from numba's on-disk cache.
+    """Compile the numba kernels of both optimizers and of the collision check, or load them from
+    numba's on-disk cache.
 
     A process's first run otherwise pays for it (tens of seconds into an empty cache, ~0.2 s from
     the cache); an executor's per-worker warm-up can call this. Returns the seconds it took.
@@ -300,7 +301,12 @@ def warm_up(robot_name: str = "panda") -> float:
     for cls in (Chomp, GoalSetChomp):
         opt = cls(max_iterations=1, n_waypoints=8)
         problem = Problem(robot, scene, robot.nominal, goal, region)
-        opt.descend(problem, opt.initial_trajectory(problem))
+        run = opt.descend(problem, opt.initial_trajectory(problem))
+    # the python-fcl judge's compiled broad phase (harness.world.cull): the trajectory check and
+    # a single-configuration query
+    checker = _collision_checker(robot, scene)
+    checker.trajectory_first_contact(run.trajectory, approach_fraction=opt.target_approach_fraction)
+    checker.in_collision(goal, allow_target_contact=True)
     return time.perf_counter() - t0
 
 

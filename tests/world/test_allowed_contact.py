@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from harness.world.collision import CollisionChecker, densify
+from harness.world.collision_reference import ReferenceCollisionChecker
 from harness.world.contact import in_approach, sphere_target_weights, target_weight
 from harness.world.goalset import build_goal_set
 from harness.world.robot import load_robot
@@ -94,7 +95,8 @@ def test_densify_times_are_normalised():
 
 
 def _full_check(checker, traj, approach_fraction, max_step=0.02):
-    """The plain check: every densified row, no culling."""
+    """The plain check: every densified row, no culling (``checker`` a ReferenceCollisionChecker,
+    so that the compiled broad phase is not its own reference)."""
     dense, tau = densify(traj, max_step, return_times=True)
     allow = False if approach_fraction is None else in_approach(tau, approach_fraction)
     row = checker.first_collision(dense, True, True, allow)
@@ -103,15 +105,18 @@ def _full_check(checker, traj, approach_fraction, max_step=0.02):
 
 @pytest.mark.parametrize("approach_fraction", [0.2, None])
 def test_culled_check_gives_the_full_checks_verdict(robot, approach_fraction):
-    """The sphere-bound culling of the final-trajectory check never changes its verdict or the
+    """The sphere-bound culling of the final-trajectory check (compiled, harness/world/cull.py, and
+    the hull-distance runs of CollisionChecker._hull_cleared) never changes its verdict or the
     first contact, on 150 random smooth trajectories through a cluttered scene (a mix of free and
-    colliding ones)."""
+    colliding ones, self-collisions among them), against every densified row through the numpy
+    broad phase and python-fcl."""
     scene = Scene(TABLE, Cylinder(0.03, 0.2, (0.45, 0.0, 0.3)),
                   (Box((0.06, 0.08, 0.25), (0.47, 0.14, 0.325)), Cylinder(0.04, 0.3, (0.55, -0.15, 0.35))))
     checker = CollisionChecker(robot, scene)
+    reference = ReferenceCollisionChecker(robot, scene)
     gs = build_goal_set(robot, scene, robot.nominal, n_yaw=8)
     rng = np.random.default_rng(7)
-    verdicts = []
+    verdicts, self_hits = [], 0
     for i in range(150):
         start = robot.clip(robot.nominal + rng.uniform(-0.4, 0.4, robot.n_dof))
         goal = gs.goals[i % len(gs.goals)].q if i % 2 else robot.clip(start + rng.uniform(-1.0, 1.0, robot.n_dof))
@@ -119,9 +124,11 @@ def test_culled_check_gives_the_full_checks_verdict(robot, approach_fraction):
         traj = start + tau * (goal - start) + np.sin(np.pi * tau) * rng.normal(0, 0.3, robot.n_dof)
         traj = np.clip(traj, robot.lower, robot.upper)
         traj[-1] = goal
-        expected = _full_check(checker, traj, approach_fraction)
+        expected = _full_check(reference, traj, approach_fraction)
         got, what = checker.trajectory_first_contact(traj, approach_fraction=approach_fraction)
         assert got == expected, f"trajectory {i}"
         assert (got is None) == (not what)
         verdicts.append(got is None)
+        self_hits += any(w.startswith("self:") for w in what)
     assert 0.1 < np.mean(verdicts) < 0.9, "the sample must hold both free and colliding trajectories"
+    assert self_hits > 0, "and self-collisions"
