@@ -47,17 +47,15 @@ from __future__ import annotations
 import itertools
 import logging
 import time
-import traceback
 import zlib
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from harness.api import (FAILED_STATUSES, Choice, GoalTable, learner_validation_criterion, needs_outcomes,
-                         predict_cost, predicts_cost)
-from harness.progress import advance
+from harness.api import FAILED_STATUSES, Choice, GoalTable, needs_outcomes, predict_cost, predicts_cost
 
 Runner = Callable[[str, np.ndarray], dict]
 """``runner(situation_id, init_trajectory) -> {"cost", "collision_free", "status", "run_key"}``
@@ -278,7 +276,7 @@ class ExperimentResult:
     goal_count_curve: pd.DataFrame | None = None
     notes: list[str] = field(default_factory=list)
     excluded_no_collision_free: int = 0
-    replications: list["ExperimentResult"] = field(default_factory=list)
+    replications: list[ExperimentResult] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -448,7 +446,7 @@ class _LowCostRows:
     cost: np.ndarray
 
     @classmethod
-    def of(cls, situations: list[_ValidationSituation]) -> "_LowCostRows":
+    def of(cls, situations: list[_ValidationSituation]) -> _LowCostRows:
         pooled = np.concatenate([s.cost[s.usable] for s in situations]) if situations else np.array([])
         if not pooled.size:
             return cls(None, pooled)
@@ -471,95 +469,6 @@ def _low_cost_fit_error(learner: Any, rows: _LowCostRows) -> tuple[float, int]:
         return float("nan"), 0
     e = predict_cost(learner, rows.rows) - rows.cost
     return float(np.sqrt(np.mean(e ** 2))), int(e.size)
-
-
-def _validation_loss(learner: Any, situations: list[_ValidationSituation], runner: Runner | None,
-                     seed: int) -> tuple[float, int]:
-    """Mean loss over min of a fitted learner on prepared validation situations, and their number.
-
-    The same numbers as ``mean_loss(choose_all(learner, validation, runner, seed))``, without
-    building the choices table: a chosen row is scored from the prepared arrays exactly as
-    :func:`score_choice` does, a trajectory through :func:`score_choice` itself.
-    """
-    outcomes = needs_outcomes(learner)
-    losses = []
-    for s in situations:
-        choice = learner.choose(s.shown if outcomes else s.hidden, situation_rng(seed, s.situation_id))
-        if not isinstance(choice, Choice):
-            raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
-                            "expected harness.api.Choice")
-        if choice.row is None:
-            losses.append(score_choice(s.situation_id, s.frame, choice, runner)["loss_over_min_pct"])
-            continue
-        r = int(choice.row)
-        if not 0 <= r < len(s.cost):
-            raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.cost)} rows offered")
-        cost = float(s.cost[r])
-        failed = not s.usable[r]
-        losses.append(loss_over_min_pct(s.worst if failed else cost, s.min_cost))
-    return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
-
-
-def _evaluate(factory: Factory, run: MethodRun, train: GoalTable, validation: GoalTable | None,
-              test: GoalTable, runner: Runner | None, seed: int,
-              prepared: list[_ValidationSituation] | None = None) -> tuple[MethodResult, Any]:
-    label = run.method if run.variant is None else f"{run.method} ({run.variant})"
-    params = dict(run.params)
-    curve: list[dict[str, Any]] = []
-    best_combo: dict[str, Any] = {}
-    if run.grid and validation is not None:
-        criterion = _criterion(factory, run.variant)
-        situations = prepared if prepared is not None else _prepare_validation(validation)
-        low_cost = _LowCostRows.of(situations) if criterion == "low_cost_fit_error" else None
-        best_value = np.inf
-        for combo in _grid_combinations(run.grid):
-            learner = _fit(_build(factory, run.variant, params, combo), train, f"{label} with {combo}")
-            loss, n_situations = _validation_loss(learner, situations, runner, seed)
-            advance(1, f"{label}: validation search")  # the pipeline's progress display (harness/progress.py)
-            entry = {"params": combo, "loss_over_min_pct": loss, "n_situations": n_situations,
-                     "criterion": criterion, "criterion_value": loss}
-            if criterion == "low_cost_fit_error":
-                entry["criterion_value"], entry["n_rows"] = _low_cost_fit_error(learner, low_cost)
-            curve.append(entry)
-            value = entry["criterion_value"]
-            if np.isfinite(value) and value < best_value:  # strict: ties keep the first in grid order
-                best_value, best_combo = value, combo
-        if not np.isfinite(best_value):
-            best_combo = curve[0]["params"]
-    t0 = time.perf_counter()
-    learner = _fit(_build(factory, run.variant, params, best_combo), train, label)
-    fit_s = time.perf_counter() - t0
-    choices = choose_all(learner, test, runner, seed)
-    advance(1, label)
-    result = MethodResult(
-        method=run.method, variant=run.variant, hyperparameters={**params, **best_combo},
-        validation_curve=curve, choices=choices, fit_s=fit_s, predictions=_predictions(learner, test),
-        sees_test_outcomes=bool(needs_outcomes(learner)),
-    )
-    return result, learner
-
-
-def _criterion(factory: Factory, variant: str | None) -> str:
-    """The learner's declared validation criterion (``Learner.validation_criterion``)."""
-    criterion = learner_validation_criterion(factory, variant)
-    if criterion not in CRITERIA:
-        raise ValueError(f"validation criterion {criterion!r} is not one of {', '.join(CRITERIA)}")
-    return criterion
-
-
-def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
-                    grid: Mapping[str, Sequence[Any]], train: GoalTable, validation: GoalTable | None,
-                    test: GoalTable, runner: Runner | None, seed: int) -> MethodResult:
-    """Tune, fit and test one method (issue 7 item 2; docs/design.md §5 metric).
-
-    Every combination of ``grid`` (``itertools.product`` in the grid's order) is built as
-    ``factory(variant=variant, **params, **combo)``, fitted on ``train`` and scored by its mean loss
-    over min on ``validation``; the lowest wins (ties: the first). An empty grid, or no validation
-    split, skips the search and uses the learner's defaults. The winner is refitted on ``train``
-    (``fit_s`` times this fit) and chooses once per ``test`` situation.
-    """
-    run = MethodRun(method, variant, dict(params or {}), dict(grid or {}))
-    return _evaluate(factory, run, train, validation, test, runner, seed)[0]
 
 
 def _evenly_spaced(n_rows: int, n_goals: int) -> np.ndarray:
@@ -602,52 +511,14 @@ def goal_count_curve(learner: Any, method: str, variant: str | None, test: GoalT
     return pd.DataFrame(out, columns=list(GOAL_COUNT_COLUMNS)) if out else None
 
 
-def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]], train: GoalTable,
-                        validation: GoalTable | None, test: GoalTable, runner: Runner | None, seed: int,
-                        goal_counts: Sequence[int] | None = None, replication: int = 0) -> ExperimentResult:
-    """Evaluate every ``(factory, method spec)`` of one experiment (an ``ExperimentSpec`` or any
-    object with ``name`` and ``similarity``). ``goal_counts`` (default: the experiment's) adds the
-    Fig. 9 right curve for every method that chooses goals; ``replication`` fills the choices'
-    ``replication`` column."""
-    if goal_counts is None:
-        goal_counts = getattr(experiment, "goal_counts", None)
-    results, curves, notes = [], [], []
-    prepared = None  # the validation situations, prepared once for every method's search
-    for factory, spec in methods:
-        run = as_method_run(spec)
-        try:
-            if prepared is None and run.grid and validation is not None:
-                prepared = _prepare_validation(validation)
-            result, learner = _evaluate(factory, run, train, validation, test, runner, seed, prepared)
-        except Exception as exc:  # one broken method must not cost the others their rows
-            label = run.method if run.variant is None else f"{run.method} ({run.variant})"
-            trace = traceback.format_exc()
-            log.error("experiment %s: method %s failed and is reported without scores:\n%s",
-                      experiment.name, label, trace)
-            results.append(MethodResult(
-                method=run.method, variant=run.variant, hyperparameters={}, validation_curve=[],  # none was scored
-                choices=pd.DataFrame({c: pd.Series(dtype=object) for c in CHOICE_COLUMNS}), fit_s=0.0,
-                error=f"{type(exc).__name__}: {exc}",
-            ))
-            notes.append(f"{label}: failed ({type(exc).__name__}: {exc}); no scores")
-            continue
-        result.choices["replication"] = int(replication)
-        results.append(result)
-        if goal_counts:
-            curve = goal_count_curve(learner, run.method, run.variant, test, goal_counts, seed)
-            if curve is None:
-                notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
-            else:
-                curves.append(curve)
-    no_usable = sum(exclusion_reason(frame) is not None and not usable_runs(frame).any()
-                    for _, frame in _situations(test))
-    if no_usable:
-        notes.append(f"{no_usable} test situation(s) have no collision-free run: excluded from every method's score")
-    return ExperimentResult(
-        name=str(experiment.name), similarity=getattr(experiment, "similarity", None), methods=results,
-        goal_count_curve=pd.concat(curves, ignore_index=True) if curves else None, notes=notes,
-        excluded_no_collision_free=int(no_usable),
-    )
+def __getattr__(name: str) -> Any:
+    """``evaluate_experiment`` and ``evaluate_method`` live in :mod:`harness.methods_stage` (the
+    fits as executor tasks); they are still importable from here, where they always were."""
+    if name in ("evaluate_experiment", "evaluate_method"):
+        from harness import methods_stage
+
+        return getattr(methods_stage, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def pool_replications(results: Sequence[ExperimentResult]) -> ExperimentResult:

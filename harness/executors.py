@@ -97,6 +97,9 @@ class Executor:
 
     kind = "executor"
     workers = 1
+    #: Its workers run on this machine and can read the driver's cache directory (the methods
+    #: stage's fits load stored trajectories there; harness/methods_stage.py).
+    reads_driver_files = True
 
     @property
     def default_window(self) -> int:
@@ -545,6 +548,7 @@ class DaskExecutor(Executor):
             ) from exc
         self.cluster = None
         self.scheduler = scheduler
+        self.reads_driver_files = not scheduler  # a scheduler address may put workers anywhere
         self._last_restart = -math.inf
         try:
             if scheduler:

@@ -246,7 +246,7 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
     stage(_stage_name("features", replication))
     runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
     experiments = [
-        _run_experiment(exp, suite, table, plugins, method_factories, runner, store, replication)
+        _run_experiment(exp, suite, table, plugins, method_factories, runner, store, replication, ex)
         for exp in suite.experiments
     ]
     stage(_stage_name("methods", replication))
@@ -281,9 +281,12 @@ def _variants_of(factory, method_spec) -> list[str | None]:
     return list(method_spec.variants)
 
 
-def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store, replication: int = 0):
-    from harness.evaluation import MethodRun, evaluate_experiment
+def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, runner, store, replication: int = 0,
+                    executor=None):
+    from harness.evaluation import MethodRun
     from harness.features import domain_adapt
+    from harness.methods_stage import evaluate_experiment
+    from harness.store import StoredTrajectories
 
     all_columns = [c for _, p in _feature_plugins(suite, plugins) for c in p.columns]
     columns = list(exp.columns or suite.features.columns or all_columns)
@@ -295,7 +298,8 @@ def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, 
         if split is None:
             return None
         rows = frame[frame["split"] == split].reset_index(drop=True)
-        return GoalTable(rows, tuple(learner_columns), trajectory=store.load_trajectory)
+        # a reader that can travel: the fits may run in the executor's workers
+        return GoalTable(rows, tuple(learner_columns), trajectory=StoredTrajectories(store.directory))
 
     methods = []
     for m in suite.methods_of(exp):
@@ -310,7 +314,17 @@ def _run_experiment(exp, suite: Suite, table: pd.DataFrame, plugins, factories, 
         return evaluate_experiment(
             exp, methods, goal_table(exp.train), goal_table(exp.validation), goal_table(exp.test),
             runner, seed=suite.report.seed, goal_counts=exp.goal_counts, replication=replication,
+            executor=_fit_executor(executor),
         )
+
+
+def _fit_executor(executor):
+    """Where the methods stage's fits run (issue 19 item 3): the run's executor when its workers
+    can read this machine's cache (the nearest-neighbour baseline loads stored trajectories when it
+    fits), else this process; ``serial`` runs them here as well."""
+    if executor is None or executor.kind == "serial" or not executor.reads_driver_files:
+        return None
+    return executor
 
 
 def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor):

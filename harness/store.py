@@ -460,3 +460,35 @@ class Store:
         )
         self.quarantined.append(moved)
         return moved
+
+
+_READERS: dict[str, Store] = {}  # per process: cache directory -> the store StoredTrajectories reads
+
+
+class StoredTrajectories:
+    """``trajectory(run_key)`` of a :class:`~harness.api.GoalTable` that can travel to a worker
+    process (issue 19 item 3: the methods stage's fits run through the executor).
+
+    It holds only the cache directory; each process opens the store once, on first use, and reads
+    from it (SQLite lets readers share the file with the driver's writer). A worker on another
+    machine cannot read the driver's cache: the methods stage runs there only when the executor says
+    its workers share this machine's files (``Executor.reads_driver_files``).
+    """
+
+    def __init__(self, directory: str | Path):
+        self.directory = str(Path(directory).expanduser())
+
+    def __call__(self, key: str) -> np.ndarray:
+        store = _READERS.get(self.directory)
+        if store is None:
+            store = _READERS[self.directory] = Store.open(self.directory)
+        return store.load_trajectory(key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, StoredTrajectories) and other.directory == self.directory
+
+    def __hash__(self) -> int:
+        return hash(self.directory)
+
+    def __repr__(self) -> str:
+        return f"StoredTrajectories({self.directory!r})"

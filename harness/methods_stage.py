@@ -1,0 +1,409 @@
+"""The methods stage: every learner fit of an experiment as a task for the run's executor
+(issue 19 item 3; the protocol is docs/design.md §5 and :mod:`harness.evaluation`).
+
+A method with a hyper-parameter grid and a validation split costs one fit per grid combination
+plus the refit of the winner; those fits are independent, so they are the unit of work:
+
+* **wave 1** — one :class:`FitTask` per (method, grid combination), fitted on train and asked for
+  its choices on the prepared validation situations (and, for ``low_cost_fit_error`` learners, its
+  fit error on the low- and medium-cost rows); plus the final task of every method without a search;
+* **wave 2** — the final task of every searched method, with the combination its validation
+  criterion chose: fitted on train, asked for its choices on test, its cost predictions and its
+  goal-count curve.
+
+A task runs :func:`run_fit_task` wherever the executor puts it and returns only what the learner
+decided (its :class:`~harness.api.Choice` per situation, timings, predictions); *scoring* stays in
+the driver with the functions of :mod:`harness.evaluation`, and so does the optimizer run from a
+trajectory a method hands back (the nearest-neighbour baseline's runner needs the driver's store).
+Results are assembled by (method, combination) position, so they do not depend on the order tasks
+finish in, the executor or its worker count; a learner's randomness comes from its own
+``random_state`` and :func:`~harness.evaluation.situation_rng`, never from the process.
+
+Without an executor (``executor=None``, the tests, a remote cluster that cannot read the store)
+the same tasks run in this process, through the same :func:`run_fit_task`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from harness.api import Choice, GoalTable, learner_validation_criterion, needs_outcomes
+from harness.evaluation import (
+    CHOICE_COLUMNS,
+    CRITERIA,
+    ExperimentResult,
+    Factory,
+    MethodResult,
+    MethodRun,
+    Runner,
+    _build,
+    _fit,
+    _grid_combinations,
+    _low_cost_fit_error,
+    _LowCostRows,
+    _predictions,
+    _prepare_validation,
+    _result_row,
+    _situation_key,
+    _situations,
+    _ValidationSituation,
+    as_method_run,
+    exclusion_reason,
+    goal_count_curve,
+    loss_over_min_pct,
+    score_choice,
+    situation_rng,
+    usable_runs,
+)
+from harness.progress import advance
+
+log = logging.getLogger("harness.methods_stage")
+
+
+# --------------------------------------------------------------------------------------------
+# The task and what it hands back
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Offered:
+    """One situation a fitted learner chooses in: what it sees without and with the outcomes (the
+    oracle, ``needs_outcomes``, gets the latter)."""
+
+    situation_id: str
+    hidden: GoalTable
+    shown: GoalTable
+
+
+@dataclass(frozen=True)
+class FitTask:
+    """One learner fit and what the fitted learner is asked (picklable: the factory by reference)."""
+
+    method_index: int              # position of the method in the experiment
+    combo_index: int | None        # position in the grid; None: the final fit
+    factory: Factory
+    method: str
+    variant: str | None
+    params: Mapping[str, Any]
+    combo: Mapping[str, Any]
+    train: GoalTable
+    offered: tuple[Offered, ...]   # validation (wave 1) or test (final) situations, in scoring order
+    seed: int
+    low_cost: _LowCostRows | None = None     # validation of a ``low_cost_fit_error`` learner
+    test: GoalTable | None = None            # final: cost predictions and the goal-count curve
+    goal_counts: tuple[int, ...] = ()
+
+    @property
+    def label(self) -> str:
+        return self.method if self.variant is None else f"{self.method} ({self.variant})"
+
+
+@dataclass
+class FitOutcome:
+    """What a task's fitted learner decided; ``error`` (``"Type: message"``) when it raised."""
+
+    choices: list[Choice] = field(default_factory=list)
+    choose_ms: list[float] = field(default_factory=list)
+    fit_s: float = 0.0
+    fit_error: tuple[float, int] | None = None          # RMSE on the low-/medium-cost rows, their number
+    predictions: pd.DataFrame | None = None
+    goal_count_curve: pd.DataFrame | None = None
+    chooses_trajectories: bool = False                  # left out of the goal-count curve
+    sees_test_outcomes: bool = False
+    error: str | None = None
+    trace: str = ""
+    exception: BaseException | None = None  # the exception itself, when it pickles (evaluate_method re-raises it)
+
+
+def run_fit_task(task: FitTask) -> FitOutcome:
+    """Fit the task's learner on train and record its choices (module-level: runs in any worker).
+
+    Never raises for a learner's failure: the exception comes back as ``FitOutcome.error`` with
+    its traceback, so one broken method costs only its own rows.
+    """
+    what = task.label if task.combo_index is None else f"{task.label} with {dict(task.combo)}"
+    try:
+        t0 = time.perf_counter()
+        learner = _fit(_build(task.factory, task.variant, task.params, task.combo), task.train, what)
+        out = FitOutcome(fit_s=time.perf_counter() - t0, sees_test_outcomes=bool(needs_outcomes(learner)))
+        sees = out.sees_test_outcomes
+        for s in task.offered:
+            rng = situation_rng(task.seed, s.situation_id)
+            t1 = time.perf_counter()
+            choice = learner.choose(s.shown if sees else s.hidden, rng)
+            out.choose_ms.append(1e3 * (time.perf_counter() - t1))
+            if not isinstance(choice, Choice):
+                raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
+                                "expected harness.api.Choice")
+            out.choices.append(choice)
+        if task.low_cost is not None:
+            out.fit_error = _low_cost_fit_error(learner, task.low_cost)
+        if task.test is not None:
+            out.predictions = _predictions(learner, task.test)
+            if task.goal_counts:
+                out.goal_count_curve = goal_count_curve(learner, task.method, task.variant, task.test,
+                                                        task.goal_counts, task.seed)
+                out.chooses_trajectories = out.goal_count_curve is None
+        return out
+    except Exception as exc:  # noqa: BLE001 - reported as the method's error, never a crash of the stage
+        return FitOutcome(error=f"{type(exc).__name__}: {exc}", trace=traceback.format_exc(),
+                          exception=exc if _pickles(exc) else None)
+
+
+def _pickles(obj: Any) -> bool:
+    import pickle
+
+    try:
+        pickle.dumps(obj)
+    except Exception:  # noqa: BLE001 - any reason it cannot travel
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------------------------
+# In the driver: plan, run, score, assemble
+# --------------------------------------------------------------------------------------------
+@dataclass
+class _Method:
+    """One method of the experiment while its tasks are out."""
+
+    index: int
+    factory: Factory
+    run: MethodRun
+    criterion: str = "loss_over_min"
+    combos: list[dict[str, Any]] = field(default_factory=list)   # searched on validation (may be empty)
+    curve: list[dict[str, Any]] = field(default_factory=list)
+    best_combo: dict[str, Any] = field(default_factory=dict)
+    final: FitOutcome | None = None
+    error: str | None = None
+    trace: str = ""
+    exception: BaseException | None = None
+
+    @property
+    def label(self) -> str:
+        return self.run.method if self.run.variant is None else f"{self.run.method} ({self.run.variant})"
+
+
+def _test_offered(test: GoalTable) -> tuple[Offered, ...]:
+    """The test situations a learner chooses in (the excluded ones are scored without asking)."""
+    out = []
+    for sid, frame in _situations(test):
+        if exclusion_reason(frame) is not None:
+            continue
+        shown = GoalTable(frame, test.feature_columns, test.trajectory, test.extras)
+        out.append(Offered(sid, shown.without_outcomes(), shown))
+    return tuple(out)
+
+
+def _validation_loss(choices: Sequence[Choice], situations: Sequence[_ValidationSituation],
+                     runner: Runner | None) -> tuple[float, int]:
+    """Mean loss over min of one combination's validation choices, and their number: a chosen row
+    scored from the prepared arrays exactly as :func:`~harness.evaluation.score_choice` would, any
+    other choice (a trajectory, a distribution) through ``score_choice`` itself."""
+    losses = []
+    for s, choice in zip(situations, choices, strict=True):
+        if choice.row is None:
+            losses.append(score_choice(s.situation_id, s.frame, choice, runner)["loss_over_min_pct"])
+            continue
+        r = int(choice.row)
+        if not 0 <= r < len(s.cost):
+            raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.cost)} rows offered")
+        failed = not s.usable[r]
+        losses.append(loss_over_min_pct(s.worst if failed else float(s.cost[r]), s.min_cost))
+    return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
+
+
+def _test_choices(outcome: FitOutcome, test: GoalTable, runner: Runner | None) -> pd.DataFrame:
+    """The choices table of a final fit: every test situation, in order, scored (as
+    :func:`~harness.evaluation.choose_all` does)."""
+    rows, k = [], 0
+    for sid, frame in _situations(test):
+        reason = exclusion_reason(frame)
+        if reason is not None:  # kept and counted, never silently dropped
+            rows.append(_result_row(sid, excluded=True, note=reason, situation_key=_situation_key(frame)))
+            continue
+        row = score_choice(sid, frame, outcome.choices[k], runner)
+        row["choose_ms"] = outcome.choose_ms[k]
+        rows.append(row)
+        k += 1
+    return pd.DataFrame(rows, columns=list(CHOICE_COLUMNS))
+
+
+def _outcomes(tasks: list[FitTask], executor: Any) -> list[FitOutcome]:
+    """Run ``tasks`` (through ``executor``, else here) and hand their outcomes back in task order."""
+    out: list[FitOutcome | None] = [None] * len(tasks)
+    if executor is None:
+        for i, task in enumerate(tasks):
+            out[i] = run_fit_task(task)
+            advance(1, task.label if task.combo_index is None else f"{task.label}: validation search")
+        return out  # type: ignore[return-value]
+    from harness.executors import RunFailure
+
+    position = {id(task): i for i, task in enumerate(tasks)}
+    for task, result in executor.run(run_fit_task, tasks):
+        if isinstance(result, RunFailure):  # the worker died or the task could not travel
+            last = result.message.strip().splitlines()[-1:] or [""]
+            result = FitOutcome(error=f"{result.status}: {last[0]}", trace=result.message)
+        out[position[id(task)]] = result
+        advance(1, task.label if task.combo_index is None else f"{task.label}: validation search")
+    return out  # type: ignore[return-value]
+
+
+def _method_result(m: _Method, test: GoalTable, runner: Runner | None) -> MethodResult:
+    if m.error is None:
+        try:
+            choices = _test_choices(m.final, test, runner)
+        except Exception as exc:  # noqa: BLE001 - e.g. a row outside the offered ones
+            _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
+    if m.error is not None:
+        return MethodResult(
+            method=m.run.method, variant=m.run.variant, hyperparameters={}, validation_curve=[],  # none was scored
+            choices=pd.DataFrame({c: pd.Series(dtype=object) for c in CHOICE_COLUMNS}), fit_s=0.0, error=m.error,
+        )
+    return MethodResult(
+        method=m.run.method, variant=m.run.variant, hyperparameters={**m.run.params, **m.best_combo},
+        validation_curve=m.curve, choices=choices, fit_s=m.final.fit_s, predictions=m.final.predictions,
+        sees_test_outcomes=m.final.sees_test_outcomes,
+    )
+
+
+def _fail(m: _Method, error: str, trace: str, exception: BaseException | None = None) -> None:
+    if m.error is None:  # the first failure of a method is its error
+        m.error, m.trace, m.exception = error, trace, exception
+
+
+def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]], train: GoalTable,
+                        validation: GoalTable | None, test: GoalTable, runner: Runner | None, seed: int,
+                        goal_counts: Sequence[int] | None = None, replication: int = 0,
+                        executor: Any = None) -> ExperimentResult:
+    """Evaluate every ``(factory, method spec)`` of one experiment (an ``ExperimentSpec`` or any
+    object with ``name`` and ``similarity``; docs/design.md §5).
+
+    Every combination of a method's grid (``itertools.product`` in the grid's order) is built as
+    ``factory(variant=variant, **params, **combo)``, fitted on ``train`` and scored on
+    ``validation`` by the learner's declared criterion; the lowest wins (ties: the first in grid
+    order), is refitted on ``train`` (``fit_s`` times this fit) and chooses once per ``test``
+    situation. An empty grid, or no validation split, skips the search. ``goal_counts`` (default:
+    the experiment's) adds the Fig. 9 right curve for every method that chooses goals;
+    ``replication`` fills the choices' ``replication`` column. ``executor`` runs the fits (see the
+    module docstring); ``None`` runs them here. A method that raises is reported without scores,
+    its traceback logged; the others keep their rows.
+    """
+    if goal_counts is None:
+        goal_counts = getattr(experiment, "goal_counts", None)
+    counts = tuple(int(g) for g in goal_counts or ())
+    results, curves, notes = [], [], []
+    for m, result in _evaluate_methods(methods, train, validation, test, runner, seed, counts, executor):
+        if result.error is not None:
+            log.error("experiment %s: method %s failed and is reported without scores:\n%s",
+                      experiment.name, m.label, m.trace)
+            notes.append(f"{m.label}: failed ({result.error}); no scores")
+            results.append(result)
+            continue
+        result.choices["replication"] = int(replication)
+        results.append(result)
+        if counts:
+            if m.final.chooses_trajectories:
+                notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
+            elif m.final.goal_count_curve is not None:
+                curves.append(m.final.goal_count_curve)
+    no_usable = sum(exclusion_reason(frame) is not None and not usable_runs(frame).any()
+                    for _, frame in _situations(test))
+    if no_usable:
+        notes.append(f"{no_usable} test situation(s) have no collision-free run: excluded from every method's score")
+    return ExperimentResult(
+        name=str(experiment.name), similarity=getattr(experiment, "similarity", None), methods=results,
+        goal_count_curve=pd.concat(curves, ignore_index=True) if curves else None, notes=notes,
+        excluded_no_collision_free=int(no_usable),
+    )
+
+
+def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, validation: GoalTable | None,
+                      test: GoalTable, runner: Runner | None, seed: int, counts: tuple[int, ...],
+                      executor: Any) -> list[tuple[_Method, MethodResult]]:
+    """The two waves of fits (module docstring), then every method's scored result, in order."""
+    plan = [_Method(i, factory, as_method_run(spec)) for i, (factory, spec) in enumerate(methods)]
+    prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
+    offered_validation = tuple(Offered(s.situation_id, s.hidden, s.shown) for s in prepared)
+    offered_test = _test_offered(test)
+    low_cost = None
+
+    def final_task(m: _Method) -> FitTask:
+        return FitTask(m.index, None, m.factory, m.run.method, m.run.variant, m.run.params, m.best_combo, train,
+                       offered_test, seed, test=test, goal_counts=counts)
+
+    wave1: list[FitTask] = []
+    for m in plan:
+        try:
+            if m.run.grid and validation is not None:
+                m.criterion = str(learner_validation_criterion(m.factory, m.run.variant))
+                if m.criterion not in CRITERIA:
+                    raise ValueError(f"validation criterion {m.criterion!r} is not one of {', '.join(CRITERIA)}")
+                m.combos = _grid_combinations(m.run.grid)
+                clash = set(m.run.params) & set(m.run.grid)
+                if clash:
+                    raise ValueError(f"parameters {sorted(clash)} are both fixed in the suite and searched on validation")
+                if m.criterion == "low_cost_fit_error" and low_cost is None:
+                    low_cost = _LowCostRows.of(prepared)
+                wave1 += [FitTask(m.index, k, m.factory, m.run.method, m.run.variant, m.run.params, combo, train,
+                                  offered_validation, seed,
+                                  low_cost=low_cost if m.criterion == "low_cost_fit_error" else None)
+                          for k, combo in enumerate(m.combos)]
+            else:
+                wave1.append(final_task(m))
+        except Exception as exc:  # noqa: BLE001 - a broken method must not cost the others their rows
+            _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
+
+    def settle_final(m: _Method, outcome: FitOutcome) -> None:
+        if outcome.error is not None:
+            _fail(m, outcome.error, outcome.trace, outcome.exception)
+        else:
+            m.final = outcome
+
+    for task, outcome in zip(wave1, _outcomes(wave1, executor)):
+        m = plan[task.method_index]
+        if task.combo_index is None:
+            settle_final(m, outcome)
+        elif outcome.error is not None:
+            _fail(m, outcome.error, outcome.trace, outcome.exception)
+        elif m.error is None:
+            try:
+                loss, n = _validation_loss(outcome.choices, prepared, runner)
+            except Exception as exc:  # noqa: BLE001
+                _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
+                continue
+            entry = {"params": dict(task.combo), "loss_over_min_pct": loss, "n_situations": n,
+                     "criterion": m.criterion, "criterion_value": loss}
+            if m.criterion == "low_cost_fit_error":
+                entry["criterion_value"], entry["n_rows"] = outcome.fit_error
+            m.curve.append(entry)  # wave 1 comes back in task order: the curve is in grid order
+
+    searched = [m for m in plan if m.combos and m.error is None]
+    for m in searched:
+        values = [e["criterion_value"] for e in m.curve]
+        finite = [k for k, v in enumerate(values) if np.isfinite(v)]
+        # strict minimum, ties keep the first in grid order; no finite value: the first combination
+        m.best_combo = dict(m.curve[min(finite, key=lambda k: (values[k], k))]["params"] if finite else m.combos[0])
+    wave2 = [final_task(m) for m in searched]
+    for task, outcome in zip(wave2, _outcomes(wave2, executor)):
+        settle_final(plan[task.method_index], outcome)
+
+    return [(m, _method_result(m, test, runner)) for m in plan]
+
+
+def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
+                    grid: Mapping[str, Sequence[Any]], train: GoalTable, validation: GoalTable | None,
+                    test: GoalTable, runner: Runner | None, seed: int, executor: Any = None) -> MethodResult:
+    """Tune, fit and test one method (issue 7 item 2; docs/design.md §5 metric): the one-method
+    case of :func:`evaluate_experiment`, except that a failure raises instead of becoming a row."""
+    run = MethodRun(method, variant, dict(params or {}), dict(grid or {}))
+    [(m, result)] = _evaluate_methods([(factory, run)], train, validation, test, runner, seed, (), executor)
+    if result.error is not None:
+        raise m.exception if m.exception is not None else RuntimeError(result.error)
+    return result

@@ -1,0 +1,125 @@
+"""The methods stage through an executor (issue 19 item 3): one task per (method, grid point),
+the same results whatever the executor, the worker count or the order tasks finish in."""
+
+from __future__ import annotations
+
+import pytest
+
+from harness.evaluation import MethodRun
+from harness.executors import ProcessExecutor
+from harness.methods_stage import FitTask, evaluate_experiment, run_fit_task
+from harness.plugins import get_plugin_manager
+from tests.helpers import METHODS, goal_table, synthetic_runner
+
+
+class _Experiment:
+    name, similarity, goal_counts = "main", None, (1, 2, 4, 8)
+
+
+def _tables():
+    return (goal_table("train", 12, 1), goal_table("validation", 6, 2),
+            goal_table("test", 8, 3, fail_some=True))
+
+
+def _methods():
+    """The report tests' fakes (a trajectory-choosing one among them) and real built-in learners
+    with their grids, so a wave of tasks holds many grid points of different cost."""
+    registry = get_plugin_manager()
+    out = list(METHODS)
+    for name, variant in (("svm", "data_efficient"), ("linear_regression", "data_efficient"),
+                          ("ioc", "vanilla"), ("oracle", None), ("random", None)):
+        factory = registry.get("learners", name).factory
+        from harness.api import learner_grid
+
+        out.append((factory, MethodRun(name, variant, {}, learner_grid(factory, variant))))
+    # a broken method: its fits raise in whichever process runs them
+    svm = registry.get("learners", "svm").factory
+    out.append((svm, MethodRun("svm", "vanilla", {"C": "not a number"}, {})))
+    return out
+
+
+def _comparable(result):
+    """Everything a run reports except timings."""
+    out = []
+    for m in result.methods:
+        choices = m.choices.drop(columns=["choose_ms"]).reset_index(drop=True)
+        curve = [dict(e) for e in m.validation_curve]
+        out.append((m.method, m.variant, m.hyperparameters, curve, choices.to_dict("list"), m.error,
+                    None if m.predictions is None else m.predictions.to_dict("list"), m.sees_test_outcomes))
+    return out, result.goal_count_curve.to_dict("list"), result.notes
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    train, validation, test = _tables()
+    return evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5)
+
+
+def test_fits_through_two_workers_give_the_same_results_as_in_process(in_process):
+    train, validation, test = _tables()
+    with ProcessExecutor(workers=2) as ex:
+        pooled = evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5,
+                                     executor=ex)
+    assert _comparable(pooled) == _comparable(in_process)
+    searched = [m for m in pooled.methods if len(m.validation_curve) > 1]
+    assert len(searched) >= 3  # the grids really were searched, one task per point
+    assert [e["params"] for e in searched[0].validation_curve] == \
+        [e["params"] for e in in_process.methods[[x.label for x in in_process.methods].index(searched[0].label)]
+         .validation_curve]
+
+
+def test_a_broken_method_is_one_failed_row_and_the_others_keep_theirs(in_process):
+    broken = [m for m in in_process.methods if m.error is not None]
+    assert [(m.method, m.variant) for m in broken] == [("svm", "vanilla")]
+    assert broken[0].choices.empty and broken[0].hyperparameters == {}
+    assert any("svm (vanilla): failed" in n for n in in_process.notes)
+    assert all(len(m.choices) == 8 for m in in_process.methods if m.error is None)
+    # the trajectory-choosing method was scored by the driver's runner
+    nn = next(m for m in in_process.methods if m.method == "nearest_neighbour")
+    assert set(nn.choices["run_key"]) >= {"nn:test/1"}
+
+
+def test_the_order_tasks_finish_in_does_not_matter(in_process):
+    """Wave 1 assembled from outcomes arriving in reverse order gives the same curves."""
+    train, validation, test = _tables()
+
+    class Reversed:
+        kind, workers, reads_driver_files = "reversed", 1, True
+
+        def run(self, fn, items, **_):
+            items = list(items)
+            return [(item, fn(item)) for item in reversed(items)]
+
+    shuffled = evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5,
+                                   executor=Reversed())
+    assert _comparable(shuffled) == _comparable(in_process)
+
+
+def test_a_task_reports_a_learner_exception_instead_of_raising():
+    from tests.helpers import LinearCost
+
+    train = _tables()[0]
+    task = FitTask(0, None, LinearCost, "linear_regression", "vanilla", {"truncate": "x"}, {}, train, (), seed=0)
+    outcome = run_fit_task(task)
+    assert outcome.error is not None and outcome.error.startswith(("TypeError", "ValueError", "UFuncTypeError"))
+    assert "while fitting linear_regression (vanilla)" in outcome.trace  # the note _fit adds
+    assert isinstance(outcome.exception, Exception)  # evaluate_method re-raises it
+
+
+def test_stored_trajectories_travel_to_a_worker_and_read_the_drivers_cache(tmp_path):
+    """The nearest-neighbour baseline's fit loads stored trajectories: the table's reader must
+    pickle and find the same run in another process."""
+    import pickle
+
+    import numpy as np
+
+    from harness.store import Store, StoredTrajectories
+    from tests.helpers import key, make_row
+
+    traj = np.arange(14.0).reshape(2, 7)
+    with Store.open(tmp_path) as store:
+        store.commit(make_row(key(1)), traj)
+    reader = pickle.loads(pickle.dumps(StoredTrajectories(tmp_path)))
+    with ProcessExecutor(workers=1) as ex:
+        [(_, loaded)] = list(ex.run(reader, [key(1)]))
+    np.testing.assert_array_equal(loaded, traj)
