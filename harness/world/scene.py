@@ -14,7 +14,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 IDENTITY_QUAT = (0.0, 0.0, 0.0, 1.0)
 
@@ -30,6 +29,8 @@ class Box:
 
     @property
     def rotation(self) -> np.ndarray:
+        from scipy.spatial.transform import Rotation  # here: scipy.spatial costs 0.3 s to import (issue 19)
+
         return Rotation.from_quat(self.orientation).as_matrix()
 
 
@@ -45,6 +46,8 @@ class Cylinder:
 
     @property
     def rotation(self) -> np.ndarray:
+        from scipy.spatial.transform import Rotation  # here: scipy.spatial costs 0.3 s to import (issue 19)
+
         return Rotation.from_quat(self.orientation).as_matrix()
 
 

@@ -14,7 +14,6 @@ import json
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from harness.errors import SceneError
 from harness.world.scene import Box, Cylinder, Scene
@@ -186,6 +185,8 @@ def check_split(split_name: str, spec, robot) -> None:
 
 def _sample_clutter(split_name: str, index: int, spec, table: Box, target: Cylinder,
                     rng: np.random.Generator) -> tuple[Box | Cylinder, ...]:
+    from scipy.spatial.transform import Rotation  # here, not at the top: `harness validate` samples nothing
+
     c = spec.clutter
     x_lo, x_hi, y_lo, y_hi, z_top = _table_top(table)
     tx, ty = target.position[:2]

@@ -14,10 +14,7 @@ import functools
 import time
 
 import numpy as np
-from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
-from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
 from harness_plugins.optimizers.covariant import DescentResult, Step, chomp_step, covariant_descent
-from harness_plugins.optimizers.covariant_numba import fused_descent
 from harness_plugins.optimizers.trajectory import (
     SmoothnessMetric,
     attach_endpoints,
@@ -29,7 +26,20 @@ from harness_plugins.optimizers.trajectory import (
 from harness import hookimpl
 from harness.api import Optimizer, OptimizerResult, Problem
 
-BACKENDS = {"numba": FastObstacleCost, "reference": ReferenceObstacleCost}
+#: The f_obs implementations a suite may name. Their modules are imported by the first run, not with
+#: this one: the kernel's imports numba and the reference's scipy.spatial, which `harness validate`
+#: (it only checks the parameters) does not need (issue 19 item 2).
+BACKENDS = ("numba", "reference")
+
+
+def _obstacle_cost_class(backend: str):
+    if backend == "numba":
+        from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
+
+        return FastObstacleCost
+    from harness_plugins.optimizers.chomp_reference import ReferenceObstacleCost
+
+    return ReferenceObstacleCost
 
 
 @functools.lru_cache(maxsize=8)
@@ -199,8 +209,9 @@ class Chomp(Optimizer):
         """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene."""
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
-        return BACKENDS[self.backend](problem.robot, problem.scene, self.collision_clearance, self.include_target,
-                                      approach_fraction=self.target_approach_fraction)
+        field = _obstacle_cost_class(self.backend)
+        return field(problem.robot, problem.scene, self.collision_clearance, self.include_target,
+                     approach_fraction=self.target_approach_fraction)
 
     def _step(self, problem: Problem, metric: SmoothnessMetric) -> tuple[Step, object]:
         return chomp_step, None
@@ -222,6 +233,9 @@ class Chomp(Optimizer):
             "convergence_tolerance": self.convergence_tolerance,
             "joint_update_limit": self.joint_update_limit,
         }
+        from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
+        from harness_plugins.optimizers.covariant_numba import fused_descent
+
         if self.fused and isinstance(field, FastObstacleCost) and self._fused_ok(problem):
             region = problem.region if self._free_goal else None
             run = fused_descent(field, xi0, metric, robot=problem.robot, region=region, **params)

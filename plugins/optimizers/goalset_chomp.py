@@ -22,12 +22,10 @@ from __future__ import annotations
 import numpy as np
 from harness_plugins.optimizers.chomp import Chomp
 from harness_plugins.optimizers.covariant import DescentResult, Step
-from harness_plugins.optimizers.covariant_numba import FEASIBLE_TOL, grasp_matches
 from harness_plugins.optimizers.trajectory import SmoothnessMetric
 
 from harness import hookimpl
 from harness.api import Problem
-from harness.world.goalset import GraspRegion
 
 # |h| the final projection aims at, and the one every result must satisfy
 PROJECTION_TOL = 1e-7
@@ -131,10 +129,16 @@ class GoalSetChomp(Chomp):
 
     def _fused_ok(self, problem: Problem) -> bool:
         # the compiled loop has the side-grasp residual built in; any other region runs in Python
+        from harness_plugins.optimizers.covariant_numba import grasp_matches  # numba: imported by a run only
+
+        from harness.world.goalset import GraspRegion  # pinocchio, fcl: likewise (issue 19 item 2)
+
         region = self._constraint(problem).region
         return isinstance(region, GraspRegion) and grasp_matches(problem.robot, region, problem.goal)
 
     def _step(self, problem: Problem, metric: SmoothnessMetric):
+        from harness_plugins.optimizers.covariant_numba import FEASIBLE_TOL
+
         constraint = self._constraint(problem)
 
         def is_feasible(xi: np.ndarray) -> bool:
