@@ -183,15 +183,23 @@ class _GraspGeometry:
         return bool(np.linalg.norm(origin - self.anchor) <= self.reach + 1e-9)
 
 
-def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker, yaw: float) -> tuple[list[bool], str | None]:
-    """The hand orientations (``flip``) worth solving IK for at ``yaw``, and the reason for the
-    others. Both orientations satisfy h; one whose hand and fingers already hit the scene at the
-    grasp pose, or whose wrist is beyond the arm's reach, is ruled out before any IK."""
+def grasp_poses(region: GraspRegion, yaw: float) -> dict[bool, tuple[np.ndarray, np.ndarray]]:
+    """``{flip: region.pose(yaw, flip)}`` for both hand orientations: computed once per yaw and
+    shared by the flip test and every IK seed."""
+    return {flip: region.pose(yaw, flip=flip) for flip in (False, True)}
+
+
+def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker,
+                     poses: dict[bool, tuple[np.ndarray, np.ndarray]]) -> tuple[list[bool], str | None]:
+    """The hand orientations (``flip``) worth solving IK for at one yaw (``poses``, its
+    :func:`grasp_poses`), and the reason for the others. Both orientations satisfy h; one whose hand
+    and fingers already hit the scene at the grasp pose, or whose wrist is beyond the arm's reach,
+    is ruled out before any IK."""
     geo = _grasp_geometry(robot, region.frame)
     reason = None
     flips = []
     for flip in (False, True):
-        R, p = region.pose(yaw, flip=flip)
+        R, p = poses[flip]
         if not geo.within_reach(R, p):
             continue
         hit = checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
@@ -202,9 +210,11 @@ def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker, yaw:
     return flips, reason
 
 
-def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float, seeds,
-               flips=(False, True), need_reason: bool = True) -> tuple[np.ndarray | None, str | None]:
-    """A collision-free IK solution at ``yaw`` from the first seed that gives one, or None and
+def solve_goal(robot, region: GraspRegion, checker: CollisionChecker,
+               poses: dict[bool, tuple[np.ndarray, np.ndarray]], seeds, flips=(False, True),
+               need_reason: bool = True) -> tuple[np.ndarray | None, str | None]:
+    """A collision-free IK solution at one yaw (``poses``, its :func:`grasp_poses`) from the
+    first seed that gives one, or None and
     the first collision met (None if IK never converged, or if not ``need_reason``: the caller
     already has a reason, so naming the collision, which costs two more checks, is skipped)."""
     reason = None
@@ -212,7 +222,7 @@ def solve_goal(robot, region: GraspRegion, checker: CollisionChecker, yaw: float
         # try first the hand orientation the seed is nearer to
         R0, _ = robot.frame_pose(q0, region.frame)
         for flip in sorted(flips, key=lambda f: f != bool(R0[2, 0] < 0.0)):
-            R, p = region.pose(yaw, flip=flip)
+            R, p = poses[flip]
             res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL,
                            max_iterations=IK_MAX_ITERATIONS, stall_window=IK_STALL_WINDOW)
             if not res.success or np.linalg.norm(region.residual(robot, res.q)) >= RESIDUAL_TOL:
@@ -272,19 +282,20 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
     solved: dict[int, np.ndarray] = {}
     pending: dict[int, tuple[list[bool], str | None]] = {}
     dropped: dict[int, str] = {}
-    for k, yaw in enumerate(yaws):
-        flips, reason = admissible_flips(robot, region, checker, float(yaw))
+    poses = [grasp_poses(region, float(yaw)) for yaw in yaws]
+    for k in range(n_yaw):
+        flips, reason = admissible_flips(robot, region, checker, poses[k])
         if not flips:
             dropped[k] = reason or "unreachable"
             continue
-        q, why = solve_goal(robot, region, checker, float(yaw), first, flips, need_reason=reason is None)
+        q, why = solve_goal(robot, region, checker, poses[k], first, flips, need_reason=reason is None)
         if q is not None:
             solved[k] = q
         else:
             pending[k] = (flips, reason or why)
     for k, (flips, reason) in pending.items():
         seeds = _nearest_solved(solved, k, n_yaw) + list(random_seeds(robot, k, ik_restarts - 2, seed))
-        q, why = solve_goal(robot, region, checker, float(yaws[k]), seeds, flips, need_reason=reason is None)
+        q, why = solve_goal(robot, region, checker, poses[k], seeds, flips, need_reason=reason is None)
         if q is not None:
             solved[k] = q
         else:

@@ -16,6 +16,13 @@ import pinocchio as pin
 
 LOCAL = pin.ReferenceFrame.LOCAL
 
+try:  # np.linalg.solve's own gufunc (the same LAPACK gesv, the same values) without the wrapper's
+    # per-call type checks and error-state switch, which cost more than the 6x6 solve itself;
+    # A = J Jᵀ + λI is positive definite (λ > 0), so the wrapper's singular-matrix error cannot arise
+    from numpy.linalg._umath_linalg import solve1 as _solve
+except ImportError:  # a numpy that moved it: the public wrapper
+    _solve = np.linalg.solve
+
 
 @dataclass(frozen=True)
 class IKResult:
@@ -48,6 +55,7 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
     # np.minimum(np.maximum(.)) is np.clip without its wrapper's overhead (same values)
     q = np.minimum(np.maximum(np.asarray(q0, dtype=float), lower), upper)
     history: list[float] = []
+    damped = damping * np.eye(6)
     err_norm = np.inf
     for it in range(max_iterations):
         pin.computeJointJacobians(model, data, q)   # also does the forward kinematics
@@ -63,8 +71,8 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
         # dq = -J^T (J J^T + λI)^-1 e with J = -Jn, every product the same as with J itself
         Jn = pin.Jlog6(fMd.inverse()) @ pin.getFrameJacobian(model, data, fid, LOCAL)
         A = Jn @ Jn.T
-        A.flat[::7] += damping                      # + λI
-        dq = Jn.T @ np.linalg.solve(A, err)
+        A += damped                                 # + λI
+        dq = Jn.T @ _solve(A, err)
         step = max(dq.max(), -dq.min())             # |dq|_inf
         if step > max_step:
             dq *= max_step / step

@@ -1,0 +1,107 @@
+"""The goal sets of fig9_main's situations: the fast construction against the plain reference (issue 19
+item 3; the situations_and_goal_sets stage of ``harness run scenarios/fig9_main.yaml``).
+
+- ``test_goal_set_reference``: :func:`tests.world.goalset_reference.build_goal_set`, the code before
+  the speed-ups (commit c91956e), on 12 situations of the train and test splits in turn;
+- ``test_goal_set_fast``: :func:`harness.world.goalset.build_goal_set` on the same situations;
+- ``test_sample_situation``: drawing one situation (the driver's share of the stage);
+- ``test_interleaved_ratio``: reference and fast path alternated situation by situation, the best
+  of three each, so the ratio holds under a varying load (the two benchmarks above run minutes apart);
+- ``test_same_goal_sets``: the fast path's goal sets equal the reference's on these situations.
+
+The summary prints the medians and the ratios. Run with ``python -m pytest
+benchmarks/test_goalset_bench.py -q -p no:cacheprovider``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+from harness.suite import load_suite
+from harness.world.goalset import build_goal_set
+from harness.world.robot import load_robot
+from harness.world.situations import sample_situation
+from harness.worlds import _ik_seed
+from tests.world import goalset_reference as reference
+
+RESULTS: dict[str, float] = {}
+PER_SPLIT = 6
+
+
+@pytest.fixture(scope="module")
+def world():
+    robot = load_robot("panda")
+    suite = load_suite("scenarios/fig9_main.yaml")
+    spec = suite.task.goal_set
+    situations = [sample_situation(split, suite.splits[split], robot, i)
+                  for i in range(PER_SPLIT) for split in ("train", "test")]
+    calls = [((robot, s.scene(), np.asarray(s.start)),
+              dict(n_yaw=spec.yaw_samples, grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
+                   seed=_ik_seed(s))) for s in situations]
+    build_goal_set(*calls[0][0], **calls[0][1])       # the first call loads meshes and margins
+    return robot, suite, calls
+
+
+def _cycle(benchmark, fn, n, key):
+    it = itertools.cycle(range(1 << 30))
+    benchmark.pedantic(fn, setup=lambda: ((next(it) % n,), {}), rounds=3 * n, iterations=1, warmup_rounds=1)
+    RESULTS[key] = 1e3 * benchmark.stats.stats.median
+
+
+def test_goal_set_reference(benchmark, world):
+    _, _, calls = world
+    _cycle(benchmark, lambda i: reference.build_goal_set(*calls[i][0], **calls[i][1]), len(calls), "reference_ms")
+
+
+def test_goal_set_fast(benchmark, world):
+    _, _, calls = world
+    _cycle(benchmark, lambda i: build_goal_set(*calls[i][0], **calls[i][1]), len(calls), "fast_ms")
+
+
+def test_sample_situation(benchmark, world):
+    robot, suite, _ = world
+    _cycle(benchmark, lambda i: sample_situation("train", suite.splits["train"], robot, i), 12, "sample_ms")
+
+
+def test_interleaved_ratio(world):
+    _, _, calls = world
+    best = {"reference": [], "fast": []}
+    for args, kw in calls:
+        times = {"reference": [], "fast": []}
+        for _ in range(3):
+            for name, fn in (("reference", reference.build_goal_set), ("fast", build_goal_set)):
+                t0 = time.perf_counter()
+                fn(*args, **kw)
+                times[name].append(time.perf_counter() - t0)
+        for name in best:
+            best[name].append(min(times[name]))
+    RESULTS["interleaved_reference_ms"] = 1e3 * float(np.mean(best["reference"]))
+    RESULTS["interleaved_fast_ms"] = 1e3 * float(np.mean(best["fast"]))
+
+
+def test_same_goal_sets(world):
+    _, _, calls = world
+    for args, kw in calls:
+        a, b = build_goal_set(*args, **kw), reference.build_goal_set(*args, **kw)
+        assert a.dropped == b.dropped
+        assert [g.yaw_index for g in a.goals] == [g.yaw_index for g in b.goals]
+        assert all(np.array_equal(g.q, h.q) for g, h in zip(a.goals, b.goals))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _summary():
+    yield
+    r = RESULTS
+    stamp = time.strftime("%Y-%m-%d %H:%M")
+    if {"reference_ms", "fast_ms"} <= r.keys():
+        print(f"\n[{stamp}] goal set (16 yaws, fig9_main train+test): reference {r['reference_ms']:.1f} ms, "
+              f"fast {r['fast_ms']:.1f} ms median ({r['reference_ms'] / r['fast_ms']:.2f}x)"
+              + (f"; sampling a situation {r['sample_ms']:.1f} ms" if "sample_ms" in r else ""))
+    if "interleaved_fast_ms" in r:
+        print(f"[{stamp}] interleaved, best of 3 per situation: reference {r['interleaved_reference_ms']:.1f} ms, "
+              f"fast {r['interleaved_fast_ms']:.1f} ms mean "
+              f"({r['interleaved_reference_ms'] / r['interleaved_fast_ms']:.2f}x)")
