@@ -60,3 +60,14 @@ def test_same_reasons_with_few_restarts(robot):
         fast = build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         ref = reference.build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         assert not _same(fast, ref), f"{s.situation_id}: {_same(fast, ref)}"
+
+
+def test_cache_key_unchanged(robot):
+    # the goal sets are bit for bit those of c91956e (above), so the goal-set cache entries written
+    # then stay valid and the key must not move: fig9_main train/0's key is the one it had then. A
+    # change that alters goal sets bumps harness.worlds.GOALSET_CACHE_VERSION (and this pin).
+    from harness.worlds import _goalset_key
+
+    suite = load_suite("scenarios/fig9_main.yaml")
+    s = sample_situation("train", suite.splits["train"], robot, 0)
+    assert _goalset_key(s, suite.task.goal_set) == "ec67679626602d3f6b9ca012b6f862c48c06e4383e3f51f9c4fcdf983f614f12"
