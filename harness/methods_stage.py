@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -73,12 +73,36 @@ log = logging.getLogger("harness.methods_stage")
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Offered:
-    """One situation a fitted learner chooses in: what it sees without and with the outcomes (the
-    oracle, ``needs_outcomes``, gets the latter)."""
+    """The situations a fitted learner chooses in, packed as one frame and each situation's row
+    bounds: a task travels to a worker as a handful of arrays (pickling ~90 small DataFrames
+    instead cost ~0.1 s to send and ~0.2 s to receive, per task).
 
-    situation_id: str
-    hidden: GoalTable
-    shown: GoalTable
+    Iterating gives ``(situation_id, hidden, shown)``: the rows without and with the outcome
+    columns (the oracle, ``needs_outcomes``, gets the latter), each situation's frame indexed from 0.
+    """
+
+    frame: pd.DataFrame
+    situation_ids: tuple[str, ...]
+    bounds: tuple[int, ...]              # rows bounds[k]:bounds[k+1] are situation k
+    feature_columns: tuple[str, ...]
+    trajectory: Any = None
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, frames: Sequence[tuple[str, pd.DataFrame]], table: GoalTable) -> Offered:
+        bounds = np.cumsum([0] + [len(f) for _, f in frames]).tolist()
+        frame = pd.concat([f for _, f in frames], ignore_index=True) if frames else table.frame.iloc[:0]
+        return cls(frame, tuple(sid for sid, _ in frames), tuple(bounds), tuple(table.feature_columns),
+                   table.trajectory, table.extras)
+
+    def __len__(self) -> int:
+        return len(self.situation_ids)
+
+    def __iter__(self) -> Iterator[tuple[str, GoalTable, GoalTable]]:
+        for k, sid in enumerate(self.situation_ids):
+            rows = self.frame.iloc[self.bounds[k]:self.bounds[k + 1]].reset_index(drop=True)
+            shown = GoalTable(rows, self.feature_columns, self.trajectory, dict(self.extras))
+            yield sid, shown.without_outcomes(), shown
 
 
 @dataclass(frozen=True)
@@ -93,7 +117,7 @@ class FitTask:
     params: Mapping[str, Any]
     combo: Mapping[str, Any]
     train: GoalTable
-    offered: tuple[Offered, ...]   # validation (wave 1) or test (final) situations, in scoring order
+    offered: Offered               # validation (wave 1) or test (final) situations, in scoring order
     seed: int
     low_cost: _LowCostRows | None = None     # validation of a ``low_cost_fit_error`` learner
     test: GoalTable | None = None            # final: cost predictions and the goal-count curve
@@ -133,10 +157,10 @@ def run_fit_task(task: FitTask) -> FitOutcome:
         learner = _fit(_build(task.factory, task.variant, task.params, task.combo), task.train, what)
         out = FitOutcome(fit_s=time.perf_counter() - t0, sees_test_outcomes=bool(needs_outcomes(learner)))
         sees = out.sees_test_outcomes
-        for s in task.offered:
-            rng = situation_rng(task.seed, s.situation_id)
+        for situation_id, hidden, shown in task.offered:
+            rng = situation_rng(task.seed, situation_id)
             t1 = time.perf_counter()
-            choice = learner.choose(s.shown if sees else s.hidden, rng)
+            choice = learner.choose(shown if sees else hidden, rng)
             out.choose_ms.append(1e3 * (time.perf_counter() - t1))
             if not isinstance(choice, Choice):
                 raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
@@ -190,15 +214,9 @@ class _Method:
         return self.run.method if self.run.variant is None else f"{self.run.method} ({self.run.variant})"
 
 
-def _test_offered(test: GoalTable) -> tuple[Offered, ...]:
+def _test_offered(test: GoalTable) -> Offered:
     """The test situations a learner chooses in (the excluded ones are scored without asking)."""
-    out = []
-    for sid, frame in _situations(test):
-        if exclusion_reason(frame) is not None:
-            continue
-        shown = GoalTable(frame, test.feature_columns, test.trajectory, test.extras)
-        out.append(Offered(sid, shown.without_outcomes(), shown))
-    return tuple(out)
+    return Offered.of([(sid, frame) for sid, frame in _situations(test) if exclusion_reason(frame) is None], test)
 
 
 def _validation_loss(choices: Sequence[Choice], situations: Sequence[_ValidationSituation],
@@ -330,7 +348,7 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     """The two waves of fits (module docstring), then every method's scored result, in order."""
     plan = [_Method(i, factory, as_method_run(spec)) for i, (factory, spec) in enumerate(methods)]
     prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
-    offered_validation = tuple(Offered(s.situation_id, s.hidden, s.shown) for s in prepared)
+    offered_validation = Offered.of([(s.situation_id, s.frame) for s in prepared], validation) if prepared else None
     offered_test = _test_offered(test)
     low_cost = None
 
