@@ -69,18 +69,19 @@ def test_sample_situation(benchmark, world):
 
 def test_interleaved_ratio(world):
     _, _, calls = world
-    best = {"reference": [], "fast": []}
+    best = {(name, clock): [] for name in ("reference", "fast") for clock in ("wall", "cpu")}
     for args, kw in calls:
-        times = {"reference": [], "fast": []}
+        times = {key: [] for key in best}
         for _ in range(3):
             for name, fn in (("reference", reference.build_goal_set), ("fast", build_goal_set)):
-                t0 = time.perf_counter()
+                w0, c0 = time.perf_counter(), time.process_time()
                 fn(*args, **kw)
-                times[name].append(time.perf_counter() - t0)
-        for name in best:
-            best[name].append(min(times[name]))
-    RESULTS["interleaved_reference_ms"] = 1e3 * float(np.mean(best["reference"]))
-    RESULTS["interleaved_fast_ms"] = 1e3 * float(np.mean(best["fast"]))
+                times[(name, "cpu")].append(time.process_time() - c0)
+                times[(name, "wall")].append(time.perf_counter() - w0)
+        for key in best:
+            best[key].append(min(times[key]))
+    for (name, clock), values in best.items():      # CPU time: less sensitive to the other agents' load
+        RESULTS[f"interleaved_{name}_{clock}_ms"] = 1e3 * float(np.mean(values))
 
 
 def test_same_goal_sets(world):
@@ -97,11 +98,13 @@ def _summary():
     yield
     r = RESULTS
     stamp = time.strftime("%Y-%m-%d %H:%M")
+    print()
     if {"reference_ms", "fast_ms"} <= r.keys():
-        print(f"\n[{stamp}] goal set (16 yaws, fig9_main train+test): reference {r['reference_ms']:.1f} ms, "
+        print(f"[{stamp}] goal set (16 yaws, fig9_main train+test): reference {r['reference_ms']:.1f} ms, "
               f"fast {r['fast_ms']:.1f} ms median ({r['reference_ms'] / r['fast_ms']:.2f}x)"
               + (f"; sampling a situation {r['sample_ms']:.1f} ms" if "sample_ms" in r else ""))
-    if "interleaved_fast_ms" in r:
-        print(f"[{stamp}] interleaved, best of 3 per situation: reference {r['interleaved_reference_ms']:.1f} ms, "
-              f"fast {r['interleaved_fast_ms']:.1f} ms mean "
-              f"({r['interleaved_reference_ms'] / r['interleaved_fast_ms']:.2f}x)")
+    for clock in ("wall", "cpu"):
+        if f"interleaved_fast_{clock}_ms" in r:
+            ref, fast = r[f"interleaved_reference_{clock}_ms"], r[f"interleaved_fast_{clock}_ms"]
+            print(f"[{stamp}] interleaved, best of 3 per situation ({clock} time): reference {ref:.1f} ms, "
+                  f"fast {fast:.1f} ms mean ({ref / fast:.2f}x)")
