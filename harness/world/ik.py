@@ -73,7 +73,7 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
         A = Jn @ Jn.T
         A += damped                                 # + λI
         dq = Jn.T @ _solve(A, err)
-        step = max(dq.max(), -dq.min())             # |dq|_inf
+        step = np.abs(dq).max()
         if step > max_step:
             dq *= max_step / step
         q = np.minimum(np.maximum(q + dq, lower), upper)
