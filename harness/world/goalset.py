@@ -189,39 +189,80 @@ def grasp_poses(region: GraspRegion, yaw: float) -> dict[bool, tuple[np.ndarray,
     return {flip: region.pose(yaw, flip=flip) for flip in (False, True)}
 
 
+class YawFlips:
+    """Which hand orientations (``flip``) are worth solving IK for at one yaw, decided per
+    orientation when IK first asks for it. Both orientations satisfy h; one whose hand and fingers
+    already hit the scene at the grasp pose (python-fcl), or whose wrist is beyond the arm's
+    reach, is ruled out before any IK. A yaw solved from its first seed in its preferred
+    orientation never pays for the test of the other.
+
+    Parameters
+    ----------
+    robot, region, checker
+        The world model, the grasp region and the scene's collision checker.
+    poses : dict
+        ``{flip: (R, p)}``, the yaw's :func:`grasp_poses`.
+    """
+
+    def __init__(self, robot, region: GraspRegion, checker: CollisionChecker,
+                 poses: dict[bool, tuple[np.ndarray, np.ndarray]]):
+        self.robot, self.region, self.checker, self.poses = robot, region, checker, poses
+        self._hit: dict[bool, list[str] | None] = {}   # flip -> scene objects the hand hits, None: out of reach
+
+    def _test(self, flip: bool) -> list[str] | None:
+        if flip not in self._hit:
+            geo = _grasp_geometry(self.robot, self.region.frame)
+            R, p = self.poses[flip]
+            self._hit[flip] = (self.checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
+                               if geo.within_reach(R, p) else None)
+        return self._hit[flip]
+
+    def admissible(self, flip: bool) -> bool:
+        return self._test(flip) == []
+
+    def any(self) -> bool:
+        return self.admissible(False) or self.admissible(True)
+
+    def reason(self) -> str | None:
+        """The hand's collision that rules an orientation out (the unturned hand's first), if any."""
+        for flip in (False, True):
+            hit = self._test(flip)
+            if hit:
+                return _reason_of(hit)
+        return None
+
+
 def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker,
                      poses: dict[bool, tuple[np.ndarray, np.ndarray]]) -> tuple[list[bool], str | None]:
-    """The hand orientations (``flip``) worth solving IK for at one yaw (``poses``, its
-    :func:`grasp_poses`), and the reason for the others. Both orientations satisfy h; one whose hand
-    and fingers already hit the scene at the grasp pose, or whose wrist is beyond the arm's reach,
-    is ruled out before any IK."""
-    geo = _grasp_geometry(robot, region.frame)
-    reason = None
-    flips = []
-    for flip in (False, True):
-        R, p = poses[flip]
-        if not geo.within_reach(R, p):
-            continue
-        hit = checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
-        if hit:
-            reason = reason or _reason_of(hit)
-            continue
-        flips.append(flip)
-    return flips, reason
+    """The admissible hand orientations at one yaw (:class:`YawFlips`, both tested) and the reason
+    for the others."""
+    flips = YawFlips(robot, region, checker, poses)
+    return [f for f in (False, True) if flips.admissible(f)], flips.reason()
+
+
+def flip_orders(robot, region: GraspRegion, seeds) -> list[tuple[bool, bool]]:
+    """Per seed, the hand orientations in the order IK tries them: first the one the seed's grasp
+    frame is nearer to (its x axis pointing down: flipped)."""
+    out = []
+    for q0 in seeds:
+        R0, _ = robot.frame_pose(q0, region.frame)
+        near = bool(R0[2, 0] < 0.0)
+        out.append((near, not near))
+    return out
 
 
 def solve_goal(robot, region: GraspRegion, checker: CollisionChecker,
-               poses: dict[bool, tuple[np.ndarray, np.ndarray]], seeds, flips=(False, True),
-               need_reason: bool = True) -> tuple[np.ndarray | None, str | None]:
-    """A collision-free IK solution at one yaw (``poses``, its :func:`grasp_poses`) from the
-    first seed that gives one, or None and
-    the first collision met (None if IK never converged, or if not ``need_reason``: the caller
-    already has a reason, so naming the collision, which costs two more checks, is skipped)."""
-    reason = None
-    for q0 in seeds:
-        # try first the hand orientation the seed is nearer to
-        R0, _ = robot.frame_pose(q0, region.frame)
-        for flip in sorted(flips, key=lambda f: f != bool(R0[2, 0] < 0.0)):
+               poses: dict[bool, tuple[np.ndarray, np.ndarray]], seeds, flips: YawFlips,
+               orders: list[tuple[bool, bool]] | None = None) -> tuple[np.ndarray | None, list[np.ndarray]]:
+    """A collision-free IK solution at one yaw (``poses``, its :func:`grasp_poses`) from the first
+    seed that gives one (each seed's admissible orientations in its :func:`flip_orders`), and the
+    colliding solutions met before it, in order: their reasons (:func:`first_collision_reason`)
+    are worked out only if the yaw ends up dropped."""
+    colliding = []
+    for q0, order in zip(seeds, orders if orders is not None else flip_orders(robot, region, seeds)):
+        for flip in order:
+            if not flips.admissible(flip):
+                continue
             R, p = poses[flip]
             res = solve_ik(robot, R, p, q0, frame=region.frame, tol=IK_TOL,
                            max_iterations=IK_MAX_ITERATIONS, stall_window=IK_STALL_WINDOW)
@@ -229,10 +270,18 @@ def solve_goal(robot, region: GraspRegion, checker: CollisionChecker,
                 continue
             # a goal: the hand and fingers may touch the target they grasp (harness.world.contact)
             if not checker.in_collision(res.q, allow_target_contact=True):
-                return res.q, None
-            if reason is None and need_reason:   # only the first collision met is reported
-                reason = _collision_reason(checker, res.q)
-    return None, reason
+                return res.q, colliding
+            colliding.append(res.q)
+    return None, colliding
+
+
+def first_collision_reason(checker: CollisionChecker, colliding) -> str | None:
+    """The reason of the first of ``colliding`` (goal configurations in collision) that names one."""
+    for q in colliding:
+        why = _collision_reason(checker, q)
+        if why is not None:
+            return why
+    return None
 
 
 def _nearest_solved(solved: dict[int, np.ndarray], k: int, n_yaw: int) -> list[np.ndarray]:
@@ -279,27 +328,27 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
     checker = CollisionChecker(robot, scene)
     yaws = yaw_samples(n_yaw)
     first = [np.asarray(start, dtype=float), robot.nominal][:ik_restarts]
-    solved: dict[int, np.ndarray] = {}
-    pending: dict[int, tuple[list[bool], str | None]] = {}
-    dropped: dict[int, str] = {}
+    first_orders = flip_orders(robot, region, first)
     poses = [grasp_poses(region, float(yaw)) for yaw in yaws]
+    flips = [YawFlips(robot, region, checker, poses[k]) for k in range(n_yaw)]
+    solved: dict[int, np.ndarray] = {}
+    pending: dict[int, list[np.ndarray]] = {}      # yaw -> its colliding solutions so far
+    dropped: dict[int, str] = {}
     for k in range(n_yaw):
-        flips, reason = admissible_flips(robot, region, checker, poses[k])
-        if not flips:
-            dropped[k] = reason or "unreachable"
-            continue
-        q, why = solve_goal(robot, region, checker, poses[k], first, flips, need_reason=reason is None)
+        q, colliding = solve_goal(robot, region, checker, poses[k], first, flips[k], first_orders)
         if q is not None:
             solved[k] = q
+        elif not flips[k].any():                   # no IK ran: both orientations ruled out
+            dropped[k] = flips[k].reason() or "unreachable"
         else:
-            pending[k] = (flips, reason or why)
-    for k, (flips, reason) in pending.items():
+            pending[k] = colliding
+    for k, colliding in pending.items():
         seeds = _nearest_solved(solved, k, n_yaw) + list(random_seeds(robot, k, ik_restarts - 2, seed))
-        q, why = solve_goal(robot, region, checker, poses[k], seeds, flips, need_reason=reason is None)
+        q, more = solve_goal(robot, region, checker, poses[k], seeds, flips[k])
         if q is not None:
             solved[k] = q
-        else:
-            dropped[k] = reason or why or "unreachable"
+        else:   # the hand's own collision first, then the first colliding solution's
+            dropped[k] = flips[k].reason() or first_collision_reason(checker, colliding + more) or "unreachable"
     goals = [Goal(k, float(yaws[k]), solved[k]) for k in sorted(solved)]
     free = np.zeros(n_yaw, dtype=bool)
     free[list(solved)] = True
