@@ -183,10 +183,20 @@ class _GraspGeometry:
         return bool(np.linalg.norm(origin - self.anchor) <= self.reach + 1e-9)
 
 
-def grasp_poses(region: GraspRegion, yaw: float) -> dict[bool, tuple[np.ndarray, np.ndarray]]:
-    """``{flip: region.pose(yaw, flip)}`` for both hand orientations: computed once per yaw and
-    shared by the flip test and every IK seed."""
-    return {flip: region.pose(yaw, flip=flip) for flip in (False, True)}
+def grasp_poses(region: GraspRegion, yaws) -> list[dict[bool, tuple[np.ndarray, np.ndarray]]]:
+    """Per yaw, ``{flip: region.pose(yaw, flip)}`` for both hand orientations, computed once and
+    shared by the orientation test and every IK seed. The same values as :meth:`GraspRegion.pose`
+    (the same scalar cos/sin per yaw, the same elementwise cross product, one call for all yaws)."""
+    c = np.array([np.cos(float(yaw)) for yaw in yaws])
+    s = np.array([np.sin(float(yaw)) for yaw in yaws])
+    z = np.stack([c, s, np.zeros_like(c)], axis=1)                         # (K,3) approach axes
+    out: list[dict] = [{} for _ in range(len(z))]
+    for flip in (False, True):
+        x = np.broadcast_to(-E_Z if flip else E_Z, z.shape)
+        R = np.stack([x, np.cross(z, x), z], axis=2)                         # columns x, y, z
+        for k in range(len(z)):
+            out[k][flip] = (R[k], np.asarray(region.center, dtype=float).copy())
+    return out
 
 
 class YawFlips:
@@ -329,7 +339,7 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
     yaws = yaw_samples(n_yaw)
     first = [np.asarray(start, dtype=float), robot.nominal][:ik_restarts]
     first_orders = flip_orders(robot, region, first)
-    poses = [grasp_poses(region, float(yaw)) for yaw in yaws]
+    poses = grasp_poses(region, yaws)
     flips = [YawFlips(robot, region, checker, poses[k]) for k in range(n_yaw)]
     solved: dict[int, np.ndarray] = {}
     pending: dict[int, list[np.ndarray]] = {}      # yaw -> its colliding solutions so far

@@ -71,3 +71,17 @@ def test_cache_key_unchanged(robot):
     suite = load_suite("scenarios/fig9_main.yaml")
     s = sample_situation("train", suite.splits["train"], robot, 0)
     assert _goalset_key(s, suite.task.goal_set) == "ec67679626602d3f6b9ca012b6f862c48c06e4383e3f51f9c4fcdf983f614f12"
+
+
+def test_grasp_poses_are_the_region_poses():
+    # computed for all yaws at once, bit for bit (signed zeros too) what GraspRegion.pose gives
+    from harness.world.goalset import GraspRegion, grasp_poses, yaw_samples
+
+    region = GraspRegion(np.array([0.45, -0.1, 0.3]), "panda_grasp")
+    for n_yaw in (1, 3, 16, 37):
+        poses = grasp_poses(region, yaw_samples(n_yaw))
+        for k, yaw in enumerate(yaw_samples(n_yaw)):
+            for flip in (False, True):
+                (R, p), (R2, p2) = region.pose(float(yaw), flip), poses[k][flip]
+                assert np.array_equal(R, R2) and np.array_equal(np.signbit(R), np.signbit(R2))
+                assert np.array_equal(p, p2)
