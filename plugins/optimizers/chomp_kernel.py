@@ -18,6 +18,9 @@ Why it is fast:
   and the primitive's bounding sphere); a skipped primitive has zero potential, and the minimum over
   the others is the scene's minimum whenever the minimum matters (c > 0). Spheres out of reach of
   everything get their centre only if a neighbouring waypoint's arc length needs it;
+- distances only while looking for a sphere's closest primitive; the gradient of the one that
+  wins (and of the target) is evaluated once, and only where its potential is non-zero (about
+  half of the SDFs evaluated are beyond ``eps``);
 - the sphere Jacobians are never formed: with J_b's column k = z_k × (x_b - o_k) for the joints k
   that move sphere b, Σ_b J_bᵀ F_b has entry k = z_k · (Σ_b x_b × F_b - o_k × Σ_b F_b), the sums
   running over the spheres below joint k, which one sweep from the tip to the base accumulates.
@@ -163,10 +166,11 @@ def obstacle_cost_and_gradient(
             X[t, s, 1] = p1
             X[t, s, 2] = p2
             reach = sphere_radius[s] + eps
+            # distances only while searching; the gradient of the primitive that wins (and of the
+            # target) is computed once, and only where its potential is non-zero
             best = np.inf
-            gb0 = gb1 = gb2 = 0.0
+            best_b = -1          # 0..nb-1: a box, nb..: a cylinder
             dtar = np.inf
-            gt0 = gt1 = gt2 = 0.0
             for b in range(nb):
                 if box_near[j, b] > horizon:
                     continue
@@ -177,9 +181,9 @@ def obstacle_cost_and_gradient(
                 lim = box_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d, g0, g1, g2 = box_sdf(box_R, box_p, box_half, b, p0, p1, p2)
+                d = box_sdf(box_R, box_p, box_half, b, p0, p1, p2)[0]
                 if d < best:
-                    best, gb0, gb1, gb2 = d, g0, g1, g2
+                    best, best_b = d, b
             for b in range(nc):
                 if cyl_near[j, b] > horizon:
                     continue
@@ -189,11 +193,11 @@ def obstacle_cost_and_gradient(
                 lim = cyl_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d, g0, g1, g2 = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)
+                d = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)[0]
                 if b == target_cyl:
-                    dtar, gt0, gt1, gt2 = d, g0, g1, g2
+                    dtar = d
                 elif d < best:
-                    best, gb0, gb1, gb2 = d, g0, g1, g2
+                    best, best_b = d, nb + b
             c_scene, dc = _potential(best - sphere_radius[s], eps)
             c_tar, dct = _potential(dtar - sphere_radius[s], eps)
             if c_tar > 0.0 and sphere_allowed[s]:
@@ -201,6 +205,15 @@ def obstacle_cost_and_gradient(
                 wt = min(max((1.0 - tau) / approach, 0.0), 1.0)
                 c_tar *= wt
                 dct *= wt
+            gb0 = gb1 = gb2 = 0.0
+            gt0 = gt1 = gt2 = 0.0
+            if c_scene > 0.0:
+                if best_b < nb:
+                    _, gb0, gb1, gb2 = box_sdf(box_R, box_p, box_half, best_b, p0, p1, p2)
+                else:
+                    _, gb0, gb1, gb2 = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, best_b - nb, p0, p1, p2)
+            if c_tar > 0.0:
+                _, gt0, gt1, gt2 = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, target_cyl, p0, p1, p2)
             if c_scene == 0.0 and c_tar == 0.0:
                 continue
             C[t, s] = c_scene + c_tar

@@ -109,6 +109,10 @@ def project_goal(robot, region, q: np.ndarray, max_iterations: int = 50) -> tupl
     return q, float(np.linalg.norm(h))
 
 
+# (robot, region class, frame, centre) -> whether the compiled grasp residual is the region's
+_GRASP_CHECKED: dict = {}
+
+
 class GoalSetChomp(Chomp):
     """Goal Set CHOMP: CHOMP whose goal slides on ``problem.region`` (h(ξ[T-1]) = 0).
 
@@ -134,7 +138,17 @@ class GoalSetChomp(Chomp):
         from harness.world.goalset import GraspRegion  # pinocchio, fcl: likewise (issue 19 item 2)
 
         region = self._constraint(problem).region
-        return isinstance(region, GraspRegion) and grasp_matches(problem.robot, region, problem.goal)
+        if not isinstance(region, GraspRegion):
+            return False
+        # the formulas either are the region's or are not, whatever the configuration: checked once
+        # per (robot, region), keyed on what a frozen region's methods read (its centre array
+        # itself is unhashable)
+        key = (problem.robot, type(region), region.frame, tuple(np.asarray(region.center, dtype=float).tolist()))
+        if key not in _GRASP_CHECKED:
+            if len(_GRASP_CHECKED) >= 4096:
+                _GRASP_CHECKED.clear()
+            _GRASP_CHECKED[key] = bool(grasp_matches(problem.robot, region, problem.goal))
+        return _GRASP_CHECKED[key]
 
     def _step(self, problem: Problem, metric: SmoothnessMetric):
         from harness_plugins.optimizers.covariant_numba import FEASIBLE_TOL
