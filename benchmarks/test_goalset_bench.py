@@ -40,8 +40,8 @@ def world():
     situations = [sample_situation(split, suite.splits[split], robot, i)
                   for i in range(PER_SPLIT) for split in ("train", "test")]
     calls = [((robot, s.scene(), np.asarray(s.start)),
-              dict(n_yaw=spec.yaw_samples, grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
-                   seed=_ik_seed(s))) for s in situations]
+              {"n_yaw": spec.yaw_samples, "grasp_height": spec.grasp_height, "ik_restarts": spec.ik_restarts,
+               "seed": _ik_seed(s)}) for s in situations]
     build_goal_set(*calls[0][0], **calls[0][1])       # the first call loads meshes and margins
     return robot, suite, calls
 
@@ -78,8 +78,8 @@ def test_interleaved_ratio(world):
                 fn(*args, **kw)
                 times[(name, "cpu")].append(time.process_time() - c0)
                 times[(name, "wall")].append(time.perf_counter() - w0)
-        for key in best:
-            best[key].append(min(times[key]))
+        for key, values in times.items():
+            best[key].append(min(values))
     for (name, clock), values in best.items():      # CPU time: less sensitive to the other agents' load
         RESULTS[f"interleaved_{name}_{clock}_ms"] = 1e3 * float(np.mean(values))
 

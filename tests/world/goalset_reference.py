@@ -13,9 +13,20 @@ import numpy as np
 import pinocchio as pin
 
 from harness.world.collision import CollisionChecker
-from harness.world.goalset import (IK_MAX_ITERATIONS, IK_STALL_WINDOW, IK_TOL, RESIDUAL_TOL, Goal, GoalSet,
-                                   _grasp_geometry, _nearest_solved, _reason_of, grasp_region_for, random_seeds,
-                                   yaw_samples)
+from harness.world.goalset import (
+    IK_MAX_ITERATIONS,
+    IK_STALL_WINDOW,
+    IK_TOL,
+    RESIDUAL_TOL,
+    Goal,
+    GoalSet,
+    _grasp_geometry,
+    _nearest_solved,
+    _reason_of,
+    grasp_region_for,
+    random_seeds,
+    yaw_samples,
+)
 from harness.world.ik import IKResult
 
 LOCAL = pin.ReferenceFrame.LOCAL

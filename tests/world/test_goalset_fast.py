@@ -42,8 +42,8 @@ def test_same_goal_sets_as_reference(robot):
     spec, situations = _situations(robot)
     kept = 0
     for s in situations:
-        kw = dict(n_yaw=spec.yaw_samples, grasp_height=spec.grasp_height, ik_restarts=spec.ik_restarts,
-                  seed=_ik_seed(s))
+        kw = {"n_yaw": spec.yaw_samples, "grasp_height": spec.grasp_height, "ik_restarts": spec.ik_restarts,
+              "seed": _ik_seed(s)}
         fast = build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         ref = reference.build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         assert not _same(fast, ref), f"{s.situation_id}: {_same(fast, ref)}"
@@ -54,9 +54,9 @@ def test_same_goal_sets_as_reference(robot):
 
 def test_same_reasons_with_few_restarts(robot):
     # ik_restarts=2: no random seeds; the reasons come from the first pass alone
-    spec, situations = _situations(robot)
+    _, situations = _situations(robot)
     for s in situations[:4] + situations[6:8]:
-        kw = dict(n_yaw=8, grasp_height=0.02, ik_restarts=2, seed=_ik_seed(s))
+        kw = {"n_yaw": 8, "grasp_height": 0.02, "ik_restarts": 2, "seed": _ik_seed(s)}
         fast = build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         ref = reference.build_goal_set(robot, s.scene(), np.asarray(s.start), **kw)
         assert not _same(fast, ref), f"{s.situation_id}: {_same(fast, ref)}"
