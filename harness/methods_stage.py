@@ -1,5 +1,5 @@
 """The methods stage: every learner fit of an experiment as a task for the run's executor
-(issue 19 item 3; the protocol is docs/design.md §5 and :mod:`harness.evaluation`).
+(issue 19 item 3; docs/design.md §7; the protocol is §5 and :mod:`harness.evaluation`).
 
 A method with a hyper-parameter grid and a validation split costs one fit per grid combination
 plus the refit of the winner; those fits are independent, so they are the unit of work:
