@@ -81,7 +81,7 @@ def test_check_culled(benchmark, finals):
 def test_verdicts_agree(finals, reference):
     checker, trajs, a = finals
     for traj in trajs:
-        dense, tau = densify(traj, 0.02, return_times=True)
+        _, tau = densify(traj, 0.02, return_times=True)
         row = _full(reference, traj, a)
         got = checker.trajectory_first_contact(traj, 0.02, approach_fraction=a)[0]
         assert got == (None if row < 0 else float(tau[row]))
