@@ -58,3 +58,44 @@ def test_scene_culling_clears_the_same_segments(checkers, approach_fraction):
             got = fast._uncleared_rows(traj, 0.02, include_target, False, approach_fraction)
             want = ref._uncleared_rows(traj, 0.02, include_target, False, approach_fraction)
             assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+def test_hull_distance_runs_never_clear_a_touching_segment(checkers):
+    """CollisionChecker._hull_cleared: a segment it clears for a link pair has no densified row at
+    which python-fcl finds that pair in contact (random wrist-heavy trajectories, every pair the
+    spheres leave doubtful)."""
+    from harness.world import cull
+    from harness.world.collision import _collide, densify
+
+    robot, fast, _ = checkers
+    g = fast.geometry
+    rng = np.random.default_rng(11)
+    cleared_total = touching_total = 0
+    for _ in range(60):
+        start = robot.clip(robot.nominal + rng.uniform(-0.5, 0.5, robot.n_dof))
+        goal = robot.clip(start + np.r_[rng.uniform(-0.3, 0.3, 4), rng.uniform(-2.5, 2.5, 3)])
+        traj = np.ascontiguousarray(np.linspace(start, goal, 12))
+        R, P, X = g.frames(traj)
+        dq = np.abs(np.diff(traj, axis=0))
+        wanted = np.ones(len(traj) - 1, dtype=bool)
+        ok = np.empty((len(traj) - 1, len(fast._pairs)), dtype=bool)
+        moves = np.zeros(ok.shape)
+        a, b, ball_local, ball_radius = fast._k_pairs
+        ball_reach, sphere_reach, pair_joints, hull_reach = fast._k_reach
+        cull.self_segments(R, P, X, dq, wanted, a, b, ball_local, ball_radius, ball_reach, *fast._k_sphere_pairs,
+                           sphere_reach, pair_joints, hull_reach, g._k_link_start, ok, moves)
+        for n in np.nonzero(~ok.all(axis=0))[0]:
+            todo = ~ok[:, n]
+            out = fast._hull_cleared(n, R, P, todo, moves[:, n])
+            i, j = fast._pairs[n]
+            for t in np.nonzero(todo)[0]:
+                rows = densify(traj[t:t + 2], 0.02)
+                Rd, Pd, _ = g.frames(rows)
+                touch = False
+                for r in range(len(rows)):
+                    g.place(Rd[r], Pd[r], (i, j))
+                    touch |= _collide(g.objects[i], g.objects[j])
+                assert not (out[t] and touch), f"pair {g.links[i]}/{g.links[j]} segment {t}"
+                cleared_total += bool(out[t])
+                touching_total += touch
+    assert cleared_total > 50 and touching_total > 0   # the sample clears segments and holds contacts
