@@ -5,7 +5,8 @@ primitives are ``fcl.Box`` and ``fcl.Cylinder``. The sphere model of :mod:`harne
 is what the optimizer sees; this module is the judge: it filters goal configurations and decides
 whether a final trajectory is collision free.
 
-Broad phase (numpy, vectorised over configurations): the link's collision spheres grown by a
+Broad phase (compiled, :mod:`harness.world.cull`; the numpy original is
+:mod:`harness.world.collision_reference`): the link's collision spheres grown by a
 per-link margin contain the link's hull (the margin is the largest distance of a hull point outside
 the spheres, measured on the hull's vertices and dense surface samples, plus 2 mm). A link whose
 grown spheres clear every primitive (exact SDF) or every sphere of another link cannot touch it, so

@@ -214,15 +214,15 @@ def self_segments(Rl, Pl, X, dq, wanted, pair_a, pair_b, ball_local, ball_radius
 
 @njit(cache=True, error_model="numpy")
 def broad_phase(X, bound, sphere_link, box_R, box_p, box_half, box_radius, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_radius,
-                prim_of, target, include_target, allow, allowed_links, Rl, Pl, ball_local, ball_radius, pair_a, pair_b, pair_start,
-                pair_end, si, sj, bound_ij, self_collision, near_scene, near_self):
+                prim_of, target, include_target, allow, allowed_links, Rl, Pl, ball_local, ball_radius, pair_a,
+                pair_b, pair_start, pair_end, si, sj, bound_ij, self_collision, near_scene, near_self):
     """Candidates of every row of a batch (:meth:`CollisionChecker._broad`).
 
     ``near_scene`` (P,T,L): some grown sphere of link l reaches primitive p (rows in the scene's
     primitive order; ``prim_of`` maps the boxes, then the cylinders to it) -- never the target
-    (primitive ``target``) unless ``include_target``, nor for ``allowed_links`` on rows with ``allow``. ``near_self`` (T, pairs), if
-    ``self_collision``: some grown sphere pair of the link pair overlaps (only looked at when the
-    pair's link balls overlap).
+    (primitive ``target``) unless ``include_target``, nor for ``allowed_links`` on rows with
+    ``allow``. ``near_self`` (T, pairs), if ``self_collision``: some grown sphere pair of the link
+    pair overlaps (only looked at when the pair's link balls overlap).
     """
     T, S = X.shape[0], X.shape[1]
     nb = box_half.shape[0]
