@@ -9,7 +9,8 @@ suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default
   (:func:`harness_plugins.optimizers.covariant_numba.one_iteration`). Target: fast >= 100x.
 - ``test_goalset_chomp_run``: ``GoalSetChomp().solve`` from the straight line, cycling over the
   situation's goals (result includes the python-fcl check of the densely interpolated
-  trajectory); ``test_goalset_chomp_descent`` the same without that check. Target: median <= 20 ms.
+  trajectory); ``test_goalset_chomp_descent`` the same without that check. Targets: median <= 20 ms
+  (issue 14), <= 6 ms with the check at most 25 % of it (issue 19 item 1).
 - ``test_numba_cold_start``: a fresh process compiling every kernel into an empty cache, against
   one loading them from the cache.
 
@@ -227,13 +228,17 @@ def _summary(tr):
     if "max_update_difference" in RESULTS:
         lines.append(f"  fast and reference updates differ by at most {RESULTS['max_update_difference']:.1e} rad")
     if "run" in RESULTS:
-        lines.append(f"  Goal Set CHOMP run (solve, incl. python-fcl check): {ms(RESULTS['run'])} (target <= 20 ms); "
+        lines.append(f"  Goal Set CHOMP run (solve, incl. python-fcl check): {ms(RESULTS['run'])} (target <= 6 ms, issue 19); "
                      f"iterations median {RESULTS['run_iterations_median']:.0f}, max {RESULTS['run_iterations_max']:.0f}; "
                      f"converged {RESULTS['run_converged']:.0%}, collision free {RESULTS['run_collision_free']:.0%}")
     if "descent" in RESULTS:
         lines.append(f"  optimisation alone (no collision check): {ms(RESULTS['descent'])} = "
                      f"{ms(RESULTS['fixed_per_run'])} fixed + {1e6 * RESULTS['per_iteration_in_runs']:.1f} us "
                      f"per iteration (least squares over the runs)")
+    if "run" in RESULTS and "descent" in RESULTS:
+        check = RESULTS["run"] - RESULTS["descent"]
+        lines.append(f"  the final python-fcl check, run minus optimisation: {ms(check)} = {check / RESULTS['run']:.0%} of "
+                     f"a run (target <= 25 %; measured directly in benchmarks/test_collision_check_bench.py)")
     if "cold_first_call" in RESULTS:
         lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
                      f"from the cache {RESULTS['warm_first_call']:.2f} s")
