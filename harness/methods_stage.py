@@ -28,7 +28,8 @@ from __future__ import annotations
 import logging
 import time
 import traceback
-from collections.abc import Iterator, Mapping, Sequence
+import uuid
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +50,7 @@ from harness.evaluation import (
     _grid_combinations,
     _low_cost_fit_error,
     _LowCostRows,
+    _OfferedRows,
     _predictions,
     _prepare_validation,
     _result_row,
@@ -77,8 +79,12 @@ class Offered:
     bounds: a task travels to a worker as a handful of arrays (pickling ~90 small DataFrames
     instead cost ~0.1 s to send and ~0.2 s to receive, per task).
 
-    Iterating gives ``(situation_id, hidden, shown)``: the rows without and with the outcome
-    columns (the oracle, ``needs_outcomes``, gets the latter), each situation's frame indexed from 0.
+    :meth:`situations` gives ``(situation_id, hidden, shown)``: the rows without and with the
+    outcome columns (the oracle, ``needs_outcomes``, gets the latter), each situation's frame indexed
+    from 0. Cutting them out costs ~0.2 s (pandas), as much as many a fit, so each process does it
+    once per ``token`` (every task of an experiment carries the same validation and test situations)
+    and the grid's fits share them, as they shared the prepared validation situations before the
+    stage was parallel.
     """
 
     frame: pd.DataFrame
@@ -87,22 +93,36 @@ class Offered:
     feature_columns: tuple[str, ...]
     trajectory: Any = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    token: str = ""                      # names this content for the per-process cache
 
     @classmethod
     def of(cls, frames: Sequence[tuple[str, pd.DataFrame]], table: GoalTable) -> Offered:
         bounds = np.cumsum([0] + [len(f) for _, f in frames]).tolist()
         frame = pd.concat([f for _, f in frames], ignore_index=True) if frames else table.frame.iloc[:0]
         return cls(frame, tuple(sid for sid, _ in frames), tuple(bounds), tuple(table.feature_columns),
-                   table.trajectory, table.extras)
+                   table.trajectory, table.extras, uuid.uuid4().hex)
 
     def __len__(self) -> int:
         return len(self.situation_ids)
 
-    def __iter__(self) -> Iterator[tuple[str, GoalTable, GoalTable]]:
-        for k, sid in enumerate(self.situation_ids):
-            rows = self.frame.iloc[self.bounds[k]:self.bounds[k + 1]].reset_index(drop=True)
-            shown = GoalTable(rows, self.feature_columns, self.trajectory, dict(self.extras))
-            yield sid, shown.without_outcomes(), shown
+    def situations(self) -> list[tuple[str, GoalTable, GoalTable]]:
+        hit = _CUT.get(self.token) if self.token else None
+        if hit is None:
+            hit = []
+            for k, sid in enumerate(self.situation_ids):
+                rows = self.frame.iloc[self.bounds[k]:self.bounds[k + 1]].reset_index(drop=True)
+                shown = _OfferedRows(rows, self.feature_columns, self.trajectory, dict(self.extras))
+                hidden = shown.without_outcomes()
+                hit.append((sid, _OfferedRows(hidden.frame, hidden.feature_columns, None, hidden.extras), shown))
+            if self.token:
+                while len(_CUT) >= _CUT_KEPT:
+                    _CUT.pop(next(iter(_CUT)))
+                _CUT[self.token] = hit
+        return hit
+
+
+_CUT: dict[str, list] = {}  # per process: Offered.token -> its situations, cut out (oldest first)
+_CUT_KEPT = 4               # an experiment's validation and test situations, and the next one's
 
 
 @dataclass(frozen=True)
@@ -157,7 +177,7 @@ def run_fit_task(task: FitTask) -> FitOutcome:
         learner = _fit(_build(task.factory, task.variant, task.params, task.combo), task.train, what)
         out = FitOutcome(fit_s=time.perf_counter() - t0, sees_test_outcomes=bool(needs_outcomes(learner)))
         sees = out.sees_test_outcomes
-        for situation_id, hidden, shown in task.offered:
+        for situation_id, hidden, shown in task.offered.situations():
             rng = situation_rng(task.seed, situation_id)
             t1 = time.perf_counter()
             choice = learner.choose(shown if sees else hidden, rng)
