@@ -171,6 +171,15 @@ class RobotGeometry:
             self.objects[k].setTransform(fcl.Transform(R[k], P[k]))
 
 
+@functools.lru_cache(maxsize=8)
+def robot_geometry(robot) -> RobotGeometry:
+    """The robot's :class:`RobotGeometry`, built once per robot and process: its fcl hulls take
+    ~5 ms to build (``fcl.Convex``, ~0.5-0.9 ms a link), a checker is built per scene, and the
+    shared objects are safe to share because every query poses the links it tests first
+    (:meth:`RobotGeometry.place`, ``setTransform``)."""
+    return RobotGeometry(robot)
+
+
 class CollisionChecker:
     """Collision and distance queries of ``robot`` in ``scene`` (python-fcl, exact hull geometry).
 
@@ -185,7 +194,7 @@ class CollisionChecker:
     def __init__(self, robot, scene: Scene, self_pairs=None):
         self.robot = robot
         self.scene = scene
-        g = self.geometry = RobotGeometry(robot)
+        g = self.geometry = robot_geometry(robot)
         self.prims = list(scene.primitives)
         self.names = [p.name for p in self.prims]
         self.scene_objects = [_primitive_object(p) for p in self.prims]
