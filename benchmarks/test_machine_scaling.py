@@ -46,6 +46,13 @@ def small_numpy_work() -> float:
     return time.process_time() - t0
 
 
+def _one_thread() -> None:
+    """One BLAS/OpenMP thread, as the harness's workers run (harness.executors)."""
+    from harness.executors import single_thread_environment
+
+    single_thread_environment()
+
+
 def _median(xs: list[float]) -> float:
     xs = sorted(xs)
     return xs[len(xs) // 2]
@@ -54,7 +61,7 @@ def _median(xs: list[float]) -> float:
 @pytest.mark.parametrize("work", [python_work, small_numpy_work], ids=["python", "small_numpy"])
 def test_cpu_time_per_call_with_one_and_two_processes_busy(benchmark, work):
     """The benchmark times a round of two calls at once; ``extra_info`` holds the CPU figures."""
-    with ProcessPoolExecutor(max_workers=2) as pool:
+    with ProcessPoolExecutor(max_workers=2, initializer=_one_thread) as pool:
         pool.submit(work).result()  # imports and first-touch outside the figures
         one = [pool.submit(work).result() for _ in range(REPEATS)]  # one process busy at a time
         two: list[float] = []
