@@ -143,18 +143,46 @@ def exclusion_reason(frame: pd.DataFrame) -> str | None:
     return None
 
 
+@dataclass
+class ScoringSituation:
+    """What scoring any choice in one situation needs, worked out once (every method of an
+    experiment is scored on the same test situations): its rows with outcomes, content key,
+    exclusion reason, usable mask, costs, minimum and worst usable cost."""
+
+    situation_id: str
+    frame: pd.DataFrame
+    key: str
+    reason: str | None
+    ok: np.ndarray
+    costs: np.ndarray
+    min_cost: float = np.nan
+    worst: float = np.nan
+
+    @classmethod
+    def of(cls, situation_id: str, frame: pd.DataFrame) -> ScoringSituation:
+        reason = exclusion_reason(frame)
+        ok = usable_runs(frame)
+        costs = frame["cost"].to_numpy(dtype=float)
+        if reason is not None:
+            return cls(situation_id, frame, _situation_key(frame), reason, ok, costs)
+        return cls(situation_id, frame, _situation_key(frame), None, ok, costs,
+                   float(costs[ok].min()), float(costs[ok].max()))
+
+
 def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner: Runner | None) -> dict:
     """Score one method's choice in one situation (``frame``: that situation's rows, with outcomes).
 
     Returns one row of the choices table (:data:`CHOICE_COLUMNS` without ``choose_ms``).
     """
-    key = _situation_key(frame)
-    reason = exclusion_reason(frame)
-    if reason is not None:
-        return _result_row(situation_id, excluded=True, note=reason, situation_key=key)
-    ok = usable_runs(frame)
-    costs = frame["cost"].to_numpy(dtype=float)
-    min_cost, worst = float(costs[ok].min()), float(costs[ok].max())
+    return score_prepared(ScoringSituation.of(situation_id, frame), choice, runner)
+
+
+def score_prepared(s: ScoringSituation, choice: Choice, runner: Runner | None) -> dict:
+    """:func:`score_choice` on a situation prepared once (:class:`ScoringSituation`)."""
+    situation_id, frame, key = s.situation_id, s.frame, s.key
+    if s.reason is not None:
+        return _result_row(situation_id, excluded=True, note=s.reason, situation_key=key)
+    ok, costs, min_cost, worst = s.ok, s.costs, s.min_cost, s.worst
 
     if choice.probabilities is not None:
         return _expected_row(situation_id, frame, choice, ok, costs, min_cost, worst, key)

@@ -45,6 +45,7 @@ from harness.evaluation import (
     MethodResult,
     MethodRun,
     Runner,
+    ScoringSituation,
     _build,
     _fit,
     _grid_combinations,
@@ -54,7 +55,6 @@ from harness.evaluation import (
     _predictions,
     _prepare_validation,
     _result_row,
-    _situation_key,
     _situations,
     _ValidationSituation,
     as_method_run,
@@ -62,6 +62,7 @@ from harness.evaluation import (
     goal_count_curve,
     loss_over_min_pct,
     score_choice,
+    score_prepared,
     situation_rng,
     usable_runs,
 )
@@ -257,16 +258,15 @@ def _validation_loss(choices: Sequence[Choice], situations: Sequence[_Validation
     return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
 
 
-def _test_choices(outcome: FitOutcome, test: GoalTable, runner: Runner | None) -> pd.DataFrame:
+def _test_choices(outcome: FitOutcome, scoring: Sequence[ScoringSituation], runner: Runner | None) -> pd.DataFrame:
     """The choices table of a final fit: every test situation, in order, scored (as
-    :func:`~harness.evaluation.choose_all` does)."""
+    :func:`~harness.evaluation.choose_all` does); ``scoring`` is prepared once per experiment."""
     rows, k = [], 0
-    for sid, frame in _situations(test):
-        reason = exclusion_reason(frame)
-        if reason is not None:  # kept and counted, never silently dropped
-            rows.append(_result_row(sid, excluded=True, note=reason, situation_key=_situation_key(frame)))
+    for s in scoring:
+        if s.reason is not None:  # kept and counted, never silently dropped
+            rows.append(_result_row(s.situation_id, excluded=True, note=s.reason, situation_key=s.key))
             continue
-        row = score_choice(sid, frame, outcome.choices[k], runner)
+        row = score_prepared(s, outcome.choices[k], runner)
         row["choose_ms"] = outcome.choose_ms[k]
         rows.append(row)
         k += 1
@@ -293,10 +293,10 @@ def _outcomes(tasks: list[FitTask], executor: Any) -> list[FitOutcome]:
     return out  # type: ignore[return-value]
 
 
-def _method_result(m: _Method, test: GoalTable, runner: Runner | None) -> MethodResult:
+def _method_result(m: _Method, scoring: Sequence[ScoringSituation], runner: Runner | None) -> MethodResult:
     if m.error is None:
         try:
-            choices = _test_choices(m.final, test, runner)
+            choices = _test_choices(m.final, scoring, runner)
         except Exception as exc:  # noqa: BLE001 - e.g. a row outside the offered ones
             _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
     if m.error is not None:
@@ -432,7 +432,8 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     for task, outcome in zip(wave2, _outcomes(wave2, executor)):
         settle_final(plan[task.method_index], outcome)
 
-    return [(m, _method_result(m, test, runner)) for m in plan]
+    scoring = [ScoringSituation.of(sid, frame) for sid, frame in _situations(test)]
+    return [(m, _method_result(m, scoring, runner)) for m in plan]
 
 
 def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],
