@@ -123,3 +123,17 @@ def test_stored_trajectories_travel_to_a_worker_and_read_the_drivers_cache(tmp_p
     with ProcessExecutor(workers=1) as ex:
         [(_, loaded)] = list(ex.run(reader, [key(1)]))
     np.testing.assert_array_equal(loaded, traj)
+
+
+def test_the_fits_use_the_runs_executor_unless_its_workers_cannot_read_the_cache():
+    from harness.executors import SerialExecutor
+    from harness.pipeline import _fit_executor
+
+    class Remote:  # a dask scheduler address: workers anywhere
+        kind, workers, reads_driver_files = "dask", 8, False
+
+    with ProcessExecutor(workers=1) as ex:
+        assert _fit_executor(ex) is ex
+    assert _fit_executor(SerialExecutor()) is None
+    assert _fit_executor(Remote()) is None
+    assert _fit_executor(None) is None
