@@ -159,8 +159,10 @@ def test_experience_throughput(benchmark, specs, kind, workers):
     with PeakMemory() as mem, _executor(kind, workers) as ex:
         t0 = time.monotonic()
         with tempfile.TemporaryDirectory() as warm, Store.open(warm) as store:
-            # one run per worker (different situations) warms every worker outside the clock
-            build_experience(specs[-workers:], store, ex, progress=False)
+            # warm every worker outside the clock (its warm-up loads the compiled kernels, ~1-2 s
+            # of CPU): the executor hands the first idle worker up to two items, so one item per
+            # worker could leave a worker cold and charge its warm-up to the timed runs
+            build_experience(specs[-8 * workers:], store, ex, progress=False)
         startup = time.monotonic() - t0
         summaries = []
 
