@@ -42,12 +42,16 @@ def test_items_are_consumed_lazily_within_the_window(fake_site):
             pulled.append(v)
             yield {"value": v, "sleep": 0.01}
 
-    with make_executor("process", workers=2) as ex:
+    workers, window = 2, 3
+    with make_executor("process", workers=workers) as ex:
         seen = 0
-        for _, result in ex.run(fakes.task, items(), window=3, timeout_s=60):
+        for _, result in ex.run(fakes.task, items(), window=window, timeout_s=60):
             seen += 1
-            # never more than `window` items taken beyond those already returned
-            assert len(pulled) <= seen + 3
+            # never more than `window` items taken beyond those the workers have finished. The
+            # results that arrive in one poll (at most `window`: only that many are in flight) are
+            # all finished, and the window refilled, before the first of them is handed back, so
+            # the consumer's count may lag the finished count by up to window - 1
+            assert len(pulled) <= seen + window + (window - 1)
         assert seen == 20
 
 
