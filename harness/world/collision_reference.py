@@ -45,17 +45,8 @@ class ReferenceCollisionChecker(CollisionChecker):
 
     def _uncleared_rows(self, trajectory, max_step: float, include_target: bool, self_collision: bool,
                         approach_fraction: float | None) -> tuple[np.ndarray, np.ndarray]:
-        """The rows of ``densify(trajectory, max_step)`` (and their τ) that lie on segments the
-        sphere model cannot clear; the other segments provably touch nothing.
-
-        A segment [ξ_t, ξ_t+1] is cleared when, for every broad-phase sphere (grown to contain its
-        link's hull) and every primitive it may not touch, the clearances c_t, c_t+1 at both ends
-        are positive and c_t + c_t+1 exceeds the bound D on how far the sphere's centre travels
-        along the segment (:meth:`RobotGeometry._motion_bound`): the SDF is 1-Lipschitz, so the
-        clearance anywhere on the segment is at least (c_t + c_t+1 - D) / 2 > 0. The same holds for
-        self-collision pairs, with the motion of one link relative to the other
-        (:meth:`_self_pairs_cleared`). Every densified row of a cleared segment would
-        pass the check, so the verdict and the first contact are those of the full dense check."""
+        """:meth:`CollisionChecker._uncleared_rows` (its contract and proof) in numpy, the
+        reference the compiled broad phase is tested against."""
         g = self.geometry
         traj = np.atleast_2d(np.asarray(trajectory, dtype=float))
         if max_step <= 0:

@@ -75,6 +75,15 @@ def _ball_gap(x0, x1, x2, c, b, radius):
     return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[b]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _sphere_pair_gap(X, t, i, j, bound_ij, q):
+    """|X[t, i] - X[t, j]| - bound_ij[q]: the clearance of grown spheres i and j at row t."""
+    e0 = X[t, i, 0] - X[t, j, 0]
+    e1 = X[t, i, 1] - X[t, j, 1]
+    e2 = X[t, i, 2] - X[t, j, 2]
+    return np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - bound_ij[q]
+
+
 @njit(cache=True, error_model="numpy")
 def scene_segments(X, dq, motion_bound, bound, box_R, box_p, box_half, box_radius, cyl_R, cyl_p, cyl_r, cyl_hh,
                    cyl_radius, target, include_target, approach_segment, sphere_allowed, cleared):
@@ -179,14 +188,8 @@ def self_segments(Rl, Pl, X, dq, wanted, pair_a, pair_b, ball_local, ball_radius
             for q in range(pair_start[p], pair_end[p]):
                 i = si[q]
                 j = sj[q]
-                e0 = X[t, i, 0] - X[t, j, 0]
-                e1 = X[t, i, 1] - X[t, j, 1]
-                e2 = X[t, i, 2] - X[t, j, 2]
-                h0 = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - bound_ij[q]
-                e0 = X[t + 1, i, 0] - X[t + 1, j, 0]
-                e1 = X[t + 1, i, 1] - X[t + 1, j, 1]
-                e2 = X[t + 1, i, 2] - X[t + 1, j, 2]
-                h1 = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - bound_ij[q]
+                h0 = _sphere_pair_gap(X, t, i, j, bound_ij, q)
+                h1 = _sphere_pair_gap(X, t + 1, i, j, bound_ij, q)
                 D = 0.0
                 for k in range(n):
                     D += dq[t, k] * sphere_pair_reach[q, k]
@@ -266,9 +269,6 @@ def broad_phase(X, bound, sphere_link, box_R, box_p, box_half, box_radius, cyl_R
             for q in range(pair_start[p], pair_end[p]):
                 i = si[q]
                 j = sj[q]
-                e0 = X[t, i, 0] - X[t, j, 0]
-                e1 = X[t, i, 1] - X[t, j, 1]
-                e2 = X[t, i, 2] - X[t, j, 2]
-                if np.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - bound_ij[q] <= 0.0:
+                if _sphere_pair_gap(X, t, i, j, bound_ij, q) <= 0.0:
                     near_self[t, p] = True
                     break
