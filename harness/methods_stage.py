@@ -58,13 +58,11 @@ from harness.evaluation import (
     _situations,
     _ValidationSituation,
     as_method_run,
-    exclusion_reason,
     goal_count_curve,
     loss_over_min_pct,
     score_choice,
     score_prepared,
     situation_rng,
-    usable_runs,
 )
 from harness.progress import advance
 
@@ -235,9 +233,9 @@ class _Method:
         return self.run.method if self.run.variant is None else f"{self.run.method} ({self.run.variant})"
 
 
-def _test_offered(test: GoalTable) -> Offered:
+def _test_offered(scoring: Sequence[ScoringSituation], test: GoalTable) -> Offered:
     """The test situations a learner chooses in (the excluded ones are scored without asking)."""
-    return Offered.of([(sid, frame) for sid, frame in _situations(test) if exclusion_reason(frame) is None], test)
+    return Offered.of([(s.situation_id, s.frame) for s in scoring if s.reason is None], test)
 
 
 def _validation_loss(choices: Sequence[Choice], situations: Sequence[_ValidationSituation],
@@ -337,7 +335,8 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
         goal_counts = getattr(experiment, "goal_counts", None)
     counts = tuple(int(g) for g in goal_counts or ())
     results, curves, notes = [], [], []
-    for m, result in _evaluate_methods(methods, train, validation, test, runner, seed, counts, executor):
+    scoring = _scoring(test)
+    for m, result in _evaluate_methods(methods, train, validation, test, scoring, runner, seed, counts, executor):
         if result.error is not None:
             log.error("experiment %s: method %s failed and is reported without scores:\n%s",
                       experiment.name, m.label, m.trace)
@@ -351,8 +350,7 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
                 notes.append(f"{result.label}: chooses trajectories, not goals; left out of the goal-count curve")
             elif m.final.goal_count_curve is not None:
                 curves.append(m.final.goal_count_curve)
-    no_usable = sum(exclusion_reason(frame) is not None and not usable_runs(frame).any()
-                    for _, frame in _situations(test))
+    no_usable = sum(s.reason is not None and not s.ok.any() for s in scoring)
     if no_usable:
         notes.append(f"{no_usable} test situation(s) have no collision-free run: excluded from every method's score")
     return ExperimentResult(
@@ -362,14 +360,19 @@ def evaluate_experiment(experiment: Any, methods: Sequence[tuple[Factory, Any]],
     )
 
 
+def _scoring(test: GoalTable) -> list[ScoringSituation]:
+    """Every test situation prepared for scoring, once per experiment (all methods share it)."""
+    return [ScoringSituation.of(sid, frame) for sid, frame in _situations(test)]
+
+
 def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, validation: GoalTable | None,
-                      test: GoalTable, runner: Runner | None, seed: int, counts: tuple[int, ...],
-                      executor: Any) -> list[tuple[_Method, MethodResult]]:
+                      test: GoalTable, scoring: Sequence[ScoringSituation], runner: Runner | None, seed: int,
+                      counts: tuple[int, ...], executor: Any) -> list[tuple[_Method, MethodResult]]:
     """The two waves of fits (module docstring), then every method's scored result, in order."""
     plan = [_Method(i, factory, as_method_run(spec)) for i, (factory, spec) in enumerate(methods)]
     prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
     offered_validation = Offered.of([(s.situation_id, s.frame) for s in prepared], validation) if prepared else None
-    offered_test = _test_offered(test)
+    offered_test = _test_offered(scoring, test)
     low_cost = None
 
     def final_task(m: _Method) -> FitTask:
@@ -432,7 +435,6 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     for task, outcome in zip(wave2, _outcomes(wave2, executor)):
         settle_final(plan[task.method_index], outcome)
 
-    scoring = [ScoringSituation.of(sid, frame) for sid, frame in _situations(test)]
     return [(m, _method_result(m, scoring, runner)) for m in plan]
 
 
@@ -442,7 +444,8 @@ def evaluate_method(factory: Factory, method: str, variant: str | None, params: 
     """Tune, fit and test one method (issue 7 item 2; docs/design.md §5 metric): the one-method
     case of :func:`evaluate_experiment`, except that a failure raises instead of becoming a row."""
     run = MethodRun(method, variant, dict(params or {}), dict(grid or {}))
-    [(m, result)] = _evaluate_methods([(factory, run)], train, validation, test, runner, seed, (), executor)
+    [(m, result)] = _evaluate_methods([(factory, run)], train, validation, test, _scoring(test), runner, seed, (),
+                                      executor)
     if result.error is not None:
         raise m.exception if m.exception is not None else RuntimeError(result.error)
     return result
