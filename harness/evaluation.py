@@ -24,7 +24,8 @@ Failures are never dropped silently:
   is scored by its exact expected loss, ``Σ_i p_i · loss_i`` (each unusable row counting as the
   worst usable goal); its ``chosen_yaw_index`` is :data:`EXPECTATION`.
 
-The validation search (issue 7 item 2, issue 15 item 3) lives here, not in the learners: every
+The validation search (issue 7 item 2, issue 15 item 3) is the core's, not the learners': its
+scoring lives here, its fits (as executor tasks) in :mod:`harness.methods_stage`. Every
 combination of the learner's declared grid (``Learner.hyperparameter_grid``) is fitted on train and
 scored on validation by the learner's declared criterion (``Learner.validation_criterion``):
 
@@ -36,10 +37,11 @@ scored on validation by the learner's declared criterion (``Learner.validation_c
   thirds; the expensive third is what truncation deliberately stops fitting).
 
 The lowest criterion value wins (ties: the first in grid order); it is refitted on train and used
-on test. Every combination's curve entry records both numbers. The validation
-situations are prepared once per experiment and a chosen row is scored from arrays, without
-building a choices table per combination (the same numbers as :func:`choose_all` and
-:func:`mean_loss`).
+on test. Every combination's curve entry records both numbers. The validation and test
+situations are prepared once per experiment (:func:`_prepare_validation`,
+:class:`ScoringSituation`) and a chosen row is scored from arrays, without building a choices table
+per combination (the same numbers as :func:`choose_all` and :func:`mean_loss`, which score one
+fitted learner in this process).
 """
 
 from __future__ import annotations
