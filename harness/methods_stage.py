@@ -26,9 +26,14 @@ the same tasks run in this process, through the same :func:`run_fit_task`.
 from __future__ import annotations
 
 import logging
+import os
+import pickle
+import tempfile
+import threading
 import time
 import traceback
 import uuid
+from contextlib import contextmanager
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -124,6 +129,73 @@ _CUT: dict[str, list] = {}  # per process: Offered.token -> its situations, cut 
 _CUT_KEPT = 4               # an experiment's validation and test situations, and the next one's
 
 
+class Parcel:
+    """A large read-only value every task of an experiment carries (its train table, its offered
+    validation and test situations), sent to each worker process once instead of with every task.
+
+    Pickling a parcel writes its value to one file in ``directory`` (the first time only; written
+    to a temporary name and renamed, so a reader never sees half a file) and sends the path; a
+    process that unpickles it loads the file once and keeps the value under the parcel's token.
+    Without that, each of fig9_main's ~130 tasks per replication pickled ~1.5 MB of pandas frames,
+    which cost the driver ~18 ms to send and each worker as much to rebuild, per task.
+
+    Only for executors whose workers read the driver's files (``Executor.reads_driver_files``); in
+    this process :meth:`get` returns the value itself.
+    """
+
+    def __init__(self, value: Any, directory: str):
+        self.token = uuid.uuid4().hex
+        self.path = os.path.join(directory, f"{self.token}.pkl")
+        self._value = value
+        self._written = False
+        self._lock = threading.Lock()  # an executor may pickle tasks from more than one thread
+
+    def get(self) -> Any:
+        if self._value is not None:
+            return self._value
+        hit = _PARCELS.get(self.token)
+        if hit is None:
+            with open(self.path, "rb") as fh:
+                hit = pickle.load(fh)
+            while len(_PARCELS) >= _PARCELS_KEPT:
+                _PARCELS.pop(next(iter(_PARCELS)))
+            _PARCELS[self.token] = hit
+        return hit
+
+    def __getstate__(self) -> dict:
+        with self._lock:
+            if not self._written:
+                tmp = f"{self.path}.tmp"
+                with open(tmp, "wb") as fh:
+                    pickle.dump(self._value, fh, protocol=pickle.HIGHEST_PROTOCOL)
+                os.replace(tmp, self.path)
+                self._written = True
+        return {"token": self.token, "path": self.path}
+
+    def __setstate__(self, state: dict) -> None:
+        self.token, self.path, self._value, self._written = state["token"], state["path"], None, True
+        self._lock = threading.Lock()
+
+
+_PARCELS: dict[str, Any] = {}  # per process: Parcel.token -> its value (oldest first)
+_PARCELS_KEPT = 10             # one experiment's five parcels, and the next one's
+
+
+def _unwrap(value: Any) -> Any:
+    return value.get() if isinstance(value, Parcel) else value
+
+
+@contextmanager
+def _parcels(executor: Any):
+    """``wrap(value)``: a :class:`Parcel` of ``value`` when the fits travel to workers, else
+    ``value``; the parcels' files are removed when the experiment's fits are done."""
+    if executor is None:
+        yield lambda value: value
+        return
+    with tempfile.TemporaryDirectory(prefix="harness-fits-") as directory:
+        yield lambda value: None if value is None else Parcel(value, directory)
+
+
 @dataclass(frozen=True)
 class FitTask:
     """One learner fit and what the fitted learner is asked (picklable: the factory by reference)."""
@@ -135,11 +207,11 @@ class FitTask:
     variant: str | None
     params: Mapping[str, Any]
     combo: Mapping[str, Any]
-    train: GoalTable
-    offered: Offered               # validation (wave 1) or test (final) situations, in scoring order
+    train: GoalTable | Parcel
+    offered: Offered | Parcel      # validation (wave 1) or test (final) situations, in scoring order
     seed: int
-    low_cost: _LowCostRows | None = None     # validation of a ``low_cost_fit_error`` learner
-    test: GoalTable | None = None            # final: cost predictions and the goal-count curve
+    low_cost: _LowCostRows | Parcel | None = None     # validation of a ``low_cost_fit_error`` learner
+    test: GoalTable | Parcel | None = None            # final: cost predictions and the goal-count curve
     goal_counts: tuple[int, ...] = ()
 
     @property
@@ -172,11 +244,12 @@ def run_fit_task(task: FitTask) -> FitOutcome:
     """
     what = task.label if task.combo_index is None else f"{task.label} with {dict(task.combo)}"
     try:
+        train, offered, low_cost, test = (_unwrap(v) for v in (task.train, task.offered, task.low_cost, task.test))
         t0 = time.perf_counter()
-        learner = _fit(_build(task.factory, task.variant, task.params, task.combo), task.train, what)
+        learner = _fit(_build(task.factory, task.variant, task.params, task.combo), train, what)
         out = FitOutcome(fit_s=time.perf_counter() - t0, sees_test_outcomes=bool(needs_outcomes(learner)))
         sees = out.sees_test_outcomes
-        for situation_id, hidden, shown in task.offered.situations():
+        for situation_id, hidden, shown in offered.situations():
             rng = situation_rng(task.seed, situation_id)
             t1 = time.perf_counter()
             choice = learner.choose(shown if sees else hidden, rng)
@@ -185,12 +258,12 @@ def run_fit_task(task: FitTask) -> FitOutcome:
                 raise TypeError(f"{type(learner).__name__}.choose returned {type(choice).__name__}, "
                                 "expected harness.api.Choice")
             out.choices.append(choice)
-        if task.low_cost is not None:
-            out.fit_error = _low_cost_fit_error(learner, task.low_cost)
-        if task.test is not None:
-            out.predictions = _predictions(learner, task.test)
+        if low_cost is not None:
+            out.fit_error = _low_cost_fit_error(learner, low_cost)
+        if test is not None:
+            out.predictions = _predictions(learner, test)
             if task.goal_counts:
-                out.goal_count_curve = goal_count_curve(learner, task.method, task.variant, task.test,
+                out.goal_count_curve = goal_count_curve(learner, task.method, task.variant, test,
                                                         task.goal_counts, task.seed)
                 out.chooses_trajectories = out.goal_count_curve is None
         return out
@@ -371,13 +444,25 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     """The two waves of fits (module docstring), then every method's scored result, in order."""
     plan = [_Method(i, factory, as_method_run(spec)) for i, (factory, spec) in enumerate(methods)]
     prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
-    offered_validation = Offered.of([(s.situation_id, s.frame) for s in prepared], validation) if prepared else None
-    offered_test = _test_offered(scoring, test)
+    with _parcels(executor) as wrap:  # what every task carries goes to each worker once
+        _run_waves(plan, wrap, train, validation, test, prepared, scoring, runner, seed, counts, executor)
+    return [(m, _method_result(m, scoring, runner)) for m in plan]
+
+
+def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: GoalTable | None, test: GoalTable,
+               prepared: list[_ValidationSituation], scoring: Sequence[ScoringSituation], runner: Runner | None,
+               seed: int, counts: tuple[int, ...], executor: Any) -> None:
+    """Wave 1 (the grids' fits and the unsearched methods' final fits), then wave 2 (the searched
+    methods' refits), filling in ``plan``; ``wrap`` packs what every task carries."""
+    offered_validation = (wrap(Offered.of([(s.situation_id, s.frame) for s in prepared], validation))
+                          if prepared else None)
+    offered_test = wrap(_test_offered(scoring, test))
+    train_parcel, test_parcel = wrap(train), wrap(test)
     low_cost = None
 
     def final_task(m: _Method) -> FitTask:
-        return FitTask(m.index, None, m.factory, m.run.method, m.run.variant, m.run.params, m.best_combo, train,
-                       offered_test, seed, test=test, goal_counts=counts)
+        return FitTask(m.index, None, m.factory, m.run.method, m.run.variant, m.run.params, m.best_combo,
+                       train_parcel, offered_test, seed, test=test_parcel, goal_counts=counts)
 
     wave1: list[FitTask] = []
     for m in plan:
@@ -391,8 +476,8 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
                 if clash:
                     raise ValueError(f"parameters {sorted(clash)} are both fixed in the suite and searched on validation")
                 if m.criterion == "low_cost_fit_error" and low_cost is None:
-                    low_cost = _LowCostRows.of(prepared)
-                wave1 += [FitTask(m.index, k, m.factory, m.run.method, m.run.variant, m.run.params, combo, train,
+                    low_cost = wrap(_LowCostRows.of(prepared))
+                wave1 += [FitTask(m.index, k, m.factory, m.run.method, m.run.variant, m.run.params, combo, train_parcel,
                                   offered_validation, seed,
                                   low_cost=low_cost if m.criterion == "low_cost_fit_error" else None)
                           for k, combo in enumerate(m.combos)]
@@ -434,8 +519,6 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     wave2 = [final_task(m) for m in searched]
     for task, outcome in zip(wave2, _outcomes(wave2, executor)):
         settle_final(plan[task.method_index], outcome)
-
-    return [(m, _method_result(m, scoring, runner)) for m in plan]
 
 
 def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],

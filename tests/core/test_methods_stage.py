@@ -137,3 +137,31 @@ def test_the_fits_use_the_runs_executor_unless_its_workers_cannot_read_the_cache
     assert _fit_executor(SerialExecutor()) is None
     assert _fit_executor(Remote()) is None
     assert _fit_executor(None) is None
+
+
+def _load_parcel(blob: bytes):
+    """In a worker: unpickle a parcel twice and read it (module-level, so it travels)."""
+    import os
+    import pickle
+
+    first = pickle.loads(blob).get()
+    os.remove(pickle.loads(blob).path)  # the second read must come from the process's own copy
+    return len(first.frame), first.frame.equals(pickle.loads(blob).get().frame)
+
+
+def test_a_tasks_tables_travel_once_per_worker_not_with_every_task(tmp_path):
+    """What every task of an experiment carries (its train table, its offered situations) goes to
+    a worker by reference: a task pickles to a few hundred bytes whatever the table's size, and a
+    worker reads the table's file once and keeps it."""
+    import pickle
+
+    from harness.methods_stage import Parcel
+
+    big = goal_table("train", 200, 1)
+    parcel = Parcel(big, str(tmp_path))
+    blob = pickle.dumps(parcel)
+    assert len(blob) < 500 < len(pickle.dumps(big))  # the table is in the file, not the message
+    assert parcel.get() is big                            # in the driver: the value itself
+    with ProcessExecutor(workers=1) as ex:
+        [(_, (rows, same))] = list(ex.run(_load_parcel, [blob]))
+    assert rows == len(big.frame) and same
