@@ -27,6 +27,7 @@ limits before numpy loads.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -194,6 +195,14 @@ def _set_parent_death_signal() -> None:
         pass
 
 
+def _name(obj: Any) -> str | None:
+    """``module.qualname`` of a function, or of an instance's class (a callable object)."""
+    if obj is None:
+        return None
+    named = obj if hasattr(obj, "__qualname__") else type(obj)
+    return f"{named.__module__}.{named.__qualname__}"
+
+
 def warm_once(hook: Callable[[Any], Any] | None, item: Any, done: set) -> None:
     """Call ``hook(item)`` once per process and hook (the ``warm_up`` given to :meth:`Executor.run`).
 
@@ -203,7 +212,7 @@ def warm_once(hook: Callable[[Any], Any] | None, item: Any, done: set) -> None:
     """
     if hook is None:
         return
-    name = f"{hook.__module__}.{hook.__qualname__}"
+    name = _name(hook)
     if name in done:
         return
     done.add(name)
@@ -214,13 +223,20 @@ def warm_once(hook: Callable[[Any], Any] | None, item: Any, done: set) -> None:
 
 
 def _worker_main(conn, parent_death_signal: bool) -> None:
-    """Worker loop: receive pickled (task id, fn, warm-up, item); reply "started", then the result."""
+    """Worker loop: receive pickled (task id, fn, warm-up, item); reply the result.
+
+    Before the first item of each (fn, warm-up) pair, whose unpickling imports fn's module and
+    whose warm-up runs, the worker also says "started" once both are done: the run's time limit
+    starts there. Any later item starts as soon as the one before it is finished, which the
+    driver knows from its result, so it costs no message (the driver mirrors the same rule).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
     if parent_death_signal:
         _set_parent_death_signal()
     single_thread_environment()
     conn.send_bytes(pickle.dumps(("ready", os.getpid())))
     warmed: set = set()
+    signalled: set = set()  # (fn, warm-up) pairs this worker said "started" for
     while True:
         try:
             payload = conn.recv_bytes()
@@ -234,10 +250,13 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
         except Exception:  # noqa: BLE001 - reported as the item's error
             result: Any = RunFailure("error", "cannot unpickle the task in the worker:\n" + traceback.format_exc())
         else:
-            try:
-                conn.send_bytes(pickle.dumps(("started", task_id)))
-            except (BrokenPipeError, OSError):
-                return
+            key = (_name(fn), _name(hook))
+            if key not in signalled:
+                signalled.add(key)
+                try:
+                    conn.send_bytes(pickle.dumps(("started", task_id)))
+                except (BrokenPipeError, OSError):
+                    return
             result = _call(fn, item)
         try:
             out = pickle.dumps(("result", task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
@@ -257,6 +276,7 @@ class _Task:
     payload: bytes = b""
     attempts: int = 0
     submitted: float = 0.0
+    key: tuple = ()  # (fn, warm-up) names: the worker says "started" for the first of each
 
 
 class _Worker:
@@ -275,6 +295,7 @@ class _Worker:
         self.tasks: deque[_Task] = deque()
         self.deadline = math.inf
         self.started = False  # the oldest task is past its warm-up and running
+        self.signalled: set = set()  # task keys this worker has said "started" for (see _worker_main)
 
     def send(self, task: _Task, timeout: float) -> None:
         self.conn.send_bytes(task.payload)
@@ -284,8 +305,12 @@ class _Worker:
             self._arm(time.monotonic(), timeout)
 
     def _arm(self, now: float, timeout: float) -> None:
-        # until the worker says "started", only the (generous) warm-up limit applies
-        self.deadline, self.started = now + max(timeout, WARM_UP_TIMEOUT_S), False
+        """The oldest task starts now: on its own clock when the worker is warm for it, else
+        only the (generous) warm-up limit applies until the worker says "started"."""
+        if self.tasks[0].key in self.signalled:
+            self.deadline, self.started = now + timeout, True
+        else:
+            self.deadline, self.started = now + max(timeout, WARM_UP_TIMEOUT_S), False
 
     def kill(self) -> None:
         try:
@@ -304,6 +329,51 @@ class _Worker:
             except ValueError:
                 return f"killed by signal {-code}"
         return f"exited with code {code}"
+
+
+class _Watch:
+    """Waits for the workers' pipes and process sentinels with one selector kept across waits.
+
+    The driver waits once or twice per result; building a selector and registering every pipe
+    each time (``multiprocessing.connection.wait``) was a visible part of its CPU per run
+    (issue 19 item 3). Windows' pipes cannot be selected: there it falls back to ``wait``.
+    """
+
+    def __init__(self):
+        import selectors
+
+        self._events = selectors.EVENT_READ
+        self._sel = selectors.DefaultSelector() if os.name != "nt" else None
+        self._fds: dict[_Worker, tuple[int, int]] = {}
+
+    def wait(self, watched: list[_Worker], timeout: float | None) -> tuple[set, set]:
+        """(workers with a message, workers whose process ended) among ``watched``."""
+        if self._sel is None:
+            from multiprocessing.connection import wait
+
+            ready = set(wait([w.conn for w in watched] + [w.process.sentinel for w in watched], timeout))
+            return ({w for w in watched if w.conn in ready}, {w for w in watched if w.process.sentinel in ready})
+        want = set(watched)
+        for w in [w for w in self._fds if w not in want]:
+            for fd in self._fds.pop(w):  # a discarded worker's fds may be closed (or reused) by now
+                with contextlib.suppress(KeyError, ValueError):
+                    self._sel.unregister(fd)
+        for w in watched:
+            if w not in self._fds:
+                fds = (w.conn.fileno(), w.process.sentinel)
+                self._sel.register(fds[0], self._events, (w, True))
+                self._sel.register(fds[1], self._events, (w, False))
+                self._fds[w] = fds
+        messages, ended = set(), set()
+        for key, _ in self._sel.select(timeout):
+            w, is_pipe = key.data
+            (messages if is_pipe else ended).add(w)
+        return messages, ended
+
+    def close(self) -> None:
+        if self._sel is not None:
+            self._sel.close()
+        self._fds.clear()
 
 
 class ProcessExecutor(Executor):
@@ -352,10 +422,9 @@ class ProcessExecutor(Executor):
         w.tasks.clear()
 
     def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
-        from multiprocessing.connection import wait
-
         window = max(1, int(window or self.default_window))
         timeout = float(timeout_s) if timeout_s and math.isfinite(timeout_s) else math.inf
+        key = (_name(fn), _name(warm_up))
         source = iter(items)
         exhausted = False
         queue: deque[_Task] = deque()  # retries first, then items taken from ``source``
@@ -372,7 +441,7 @@ class ProcessExecutor(Executor):
                     exhausted = True
                     break
                 payload = pickle.dumps((next_id, fn, warm_up, item), protocol=pickle.HIGHEST_PROTOCOL)
-                queue.append(_Task(next_id, item, payload))
+                queue.append(_Task(next_id, item, payload, key=key))
                 next_id += 1
             for depth in range(1, self.depth + 1):
                 for w in list(self._pool):
@@ -392,6 +461,7 @@ class ProcessExecutor(Executor):
                             self._discard(w)
                         # else: its death is handled (and its running item charged) by _poll
 
+        watch = _Watch()
         try:
             while True:
                 feed()
@@ -406,11 +476,10 @@ class ProcessExecutor(Executor):
                 # wait for a message, a death or the nearest deadline
                 watched = busy + starting
                 wait_s = min((w.deadline for w in busy), default=math.inf) - time.monotonic()
-                objs = [w.conn for w in watched] + [w.process.sentinel for w in watched]
-                ready = set(wait(objs, timeout=None if math.isinf(wait_s) else max(0.0, wait_s)))
+                messages, ended = watch.wait(watched, None if math.isinf(wait_s) else max(0.0, wait_s))
                 finished: list[tuple[Any, Any]] = []
                 for w in watched:
-                    self._poll(w, w.conn in ready, w.process.sentinel in ready, timeout, retries, queue, finished)
+                    self._poll(w, w in messages, w in ended, timeout, retries, queue, finished)
                 if finished:
                     feed()  # workers get their next items before the consumer commits these
                 yield from finished
@@ -419,6 +488,7 @@ class ProcessExecutor(Executor):
             # that no stale result can reach the next run()
             for w in [w for w in self._pool if w.tasks]:
                 self._discard(w)
+            watch.close()
 
     def _poll(self, w: _Worker, readable: bool, dead: bool, timeout: float, retries: int, queue: deque,
               finished: list) -> None:
@@ -434,6 +504,7 @@ class ProcessExecutor(Executor):
                 w.ready = True
                 self._start_failures = 0
             elif message[0] == "started":  # warm-up done: the run's own clock starts now
+                w.signalled.add(w.tasks[0].key)
                 w.deadline, w.started = now + timeout, True
             else:
                 task = w.tasks.popleft()

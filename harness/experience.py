@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import random
 import time
 import traceback
@@ -33,7 +34,7 @@ import pandas as pd
 from harness.api import FAILED_STATUSES, STATUSES, Problem, optimizer_version, optimizer_warm_up
 from harness.executors import Executor, RunFailure
 from harness.progress import ExperienceProgress
-from harness.store import RUN_COLUMNS, STORE_SCHEMA, Store
+from harness.store import RUN_COLUMNS, STORE_SCHEMA, Artifact, ArtifactWriter, Store
 
 MAX_ERROR_CHARS = 20_000
 _IDENTITY = ("situation_id", "split", "yaw_index", "yaw")  # per spec, not per key (see build_experience)
@@ -139,6 +140,8 @@ class RunOutcome:
     row: dict
     trajectory: np.ndarray | None
     cost_history: np.ndarray | None = None  # OptimizerResult.cost_history, kept in the artifact
+    artifact: Artifact | None = None        # written by the worker (StoredRun) instead of the arrays
+    durable: tuple[str, ...] = ()           # keys of earlier runs of this process now durable (StoredRun)
 
 
 @dataclass
@@ -319,6 +322,33 @@ def execute_run(spec: RunSpec) -> RunOutcome:
     return _outcome(spec, result, robot, region, t0)
 
 
+class StoredRun:
+    """:func:`execute_run` that also writes the run's artifact into the store directory
+    ``directory``, in the worker (docs/design.md §7; issue 19 item 3).
+
+    For an executor whose workers share the driver's files (``Executor.reads_driver_files``).
+    Serialising, hashing and the two fsyncs of each artifact then happen in the workers, in
+    parallel, the fsyncs in the background while the next run computes
+    (:class:`~harness.store.ArtifactWriter`); the driver verifies the file and commits the row
+    once a later outcome of the same process lists the run in ``durable``. The outcome carries
+    the artifact's bytes instead of the arrays, so the driver can still write the file itself.
+    """
+
+    def __init__(self, directory: str):
+        self.directory = directory
+
+    def __call__(self, spec: RunSpec) -> RunOutcome:
+        outcome = execute_run(spec)
+        writer = ArtifactWriter.for_process()
+        artifact = None
+        if outcome.trajectory is not None:
+            artifact = writer.write(self.directory, spec.key, outcome.trajectory, outcome.cost_history)
+        return RunOutcome(outcome.key, outcome.row, None, None, artifact, writer.durable(self.directory))
+
+    def __repr__(self) -> str:
+        return f"StoredRun({self.directory!r})"
+
+
 def warm_up_run(spec: RunSpec) -> None:
     """Once per worker process, before its first run (the executor's ``warm_up``):
     import the optimizer's plugin, build the robot model and the first scene, and let the
@@ -415,6 +445,17 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
     rows: dict[str, dict] = {}
     quarantined_before = len(store.quarantined)
     computed = cached = 0
+    # outcomes whose artifact a worker is still making durable (StoredRun), oldest first
+    waiting: dict[str, RunOutcome] = {}
+    durable: set[str] = set()  # reported durable before their own outcome arrived
+
+    def commit(outcome: RunOutcome, on_disk: bool) -> None:
+        nonlocal computed
+        row = store.commit(outcome.row, outcome.trajectory, replace=fresh, cost_history=outcome.cost_history,
+                           artifact=outcome.artifact, durable=on_disk)
+        rows[outcome.key] = row
+        computed += 1
+        bar.computed(row["status"])
 
     with ExperienceProgress(len(unique), enabled=progress) as bar:
         def missing():
@@ -430,17 +471,36 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                         continue
                 yield spec
 
-        for spec, result in executor.run(execute_run, missing(), window=executor.default_window,
-                                         timeout_s=timeout_s, retries=retries, warm_up=warm_up_run):
-            if isinstance(result, RunOutcome):
-                row = store.commit(result.row, result.trajectory, replace=fresh, cost_history=result.cost_history)
-            else:
-                failure = result if isinstance(result, RunFailure) else RunFailure(
-                    "error", f"the executor returned {type(result).__name__}, not a RunOutcome")
-                row = _failure_row(spec, failure)
-            rows[spec.key] = row
-            computed += 1
-            bar.computed(row["status"])
+        # workers that share the driver's files write the artifacts themselves (StoredRun)
+        run = StoredRun(os.path.abspath(store.directory)) if executor.reads_driver_files else execute_run
+        try:
+            for spec, result in executor.run(run, missing(), window=executor.default_window,
+                                             timeout_s=timeout_s, retries=retries, warm_up=warm_up_run):
+                if not isinstance(result, RunOutcome):
+                    failure = result if isinstance(result, RunFailure) else RunFailure(
+                        "error", f"the executor returned {type(result).__name__}, not a RunOutcome")
+                    rows[spec.key] = _failure_row(spec, failure)
+                    computed += 1
+                    bar.computed(rows[spec.key]["status"])
+                    continue
+                for key in result.durable:
+                    if key in waiting:
+                        commit(waiting.pop(key), True)
+                    else:
+                        durable.add(key)
+                if result.artifact is None or not result.artifact.staged:
+                    commit(result, False)
+                elif result.key in durable:
+                    durable.discard(result.key)
+                    commit(result, True)
+                else:
+                    waiting[result.key] = result
+                    if len(waiting) > 4 * executor.default_window:  # a writer that never reports
+                        commit(waiting.pop(next(iter(waiting))), False)
+        finally:
+            # a worker with no later run (the last ones, a crash) never reports: write them here
+            for outcome in waiting.values():
+                commit(outcome, False)
 
     records = []
     for spec in specs:

@@ -10,6 +10,13 @@ Guarantees
 ----------
 * A row is committed only after its artifact is fully on disk (temp file, fsync, ``os.replace``),
   so a killed driver leaves either a complete run or nothing: a restart recomputes only what is missing.
+  When the workers share the driver's files, the worker that computed a run writes its artifact
+  (:class:`ArtifactWriter`: temp file hard-linked to the final name, file and directory fsynced in
+  a background thread) and reports it durable with a later result; only then does the driver,
+  having checked the file against its checksum, commit the row (``Store.commit(durable=True)``).
+  An artifact the worker could not place or never reported durable is written by the driver from
+  the bytes sent with the result. An artifact without a row (a driver killed in between) is never
+  read, and is replaced when the run is computed again.
 * Every read verifies the artifact against the SHA-256 in its row and loads it with
   ``allow_pickle=False``. A truncated, altered, missing or pickled artifact is moved to
   ``quarantine/`` with its row (as JSON), the row is dropped, and the run counts as missing.
@@ -20,6 +27,7 @@ Guarantees
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -31,6 +39,7 @@ import sys
 import time
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -150,6 +159,116 @@ def _write_atomic(path: str, data: bytes, made_dirs: set[str]) -> str:
     finally:
         os.close(fd)
     return tmp
+
+
+def artifact_relpath(key: str) -> str:
+    """Where the artifact of run ``key`` lives, relative to the store's directory."""
+    return f"artifacts/{key[:2]}/{key}.npz"
+
+
+@dataclass(frozen=True)
+class Artifact:
+    """A run's artifact as a worker sends it to the driver (:class:`ArtifactWriter`).
+
+    ``data`` are the file's bytes, so the driver can always write the file itself. ``staged``: the
+    worker already put the file at its final name and is making it durable in the background; it
+    says so later (:meth:`ArtifactWriter.durable`), and only then may the driver commit the row
+    without writing the file again (:meth:`Store.commit` with ``durable=True``).
+    """
+
+    path: str       # relative to the store directory (the row's ``artifact``)
+    checksum: str   # SHA-256 hex of ``data`` (the row's ``checksum``)
+    data: bytes
+    staged: bool = False
+
+
+class ArtifactWriter:
+    """Writes run artifacts in a worker process; their two fsyncs run in a background thread
+    (docs/design.md §7; issue 19 item 3).
+
+    :meth:`write` serialises and hashes the trajectory, writes a temp file and hard-links it to the
+    final name, which succeeds only if no file has that name (a file another run's row vouches
+    for is never replaced here), and hands the file and its directory to the thread to fsync.
+    The run's result goes back at once; :meth:`durable` reports, with a later result of the same
+    process, which artifacts are on disk for good. The fsyncs' latency (milliseconds on a busy
+    disk) thus overlaps the next run instead of stalling this worker or the driver, and their
+    CPU is spent in parallel in the workers. One writer per process (:meth:`for_process`).
+    """
+
+    _instance: ArtifactWriter | None = None
+    _instance_pid = -1
+
+    def __init__(self):
+        import queue
+        import threading
+
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._done: list[tuple[str, str, int, int]] = []  # (directory, key, file fd, directory fd)
+        self._lock = threading.Lock()
+        self._made_dirs: set[str] = set()
+        self._thread = threading.Thread(target=self._sync_loop, name="harness-artifact-fsync", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def for_process(cls) -> ArtifactWriter:
+        if cls._instance is None or cls._instance_pid != os.getpid():
+            cls._instance, cls._instance_pid = cls(), os.getpid()
+        return cls._instance
+
+    def write(self, directory: str, key: str, trajectory: np.ndarray,
+              cost_history: np.ndarray | None = None) -> Artifact:
+        data = trajectory_npz_bytes(trajectory, cost_history)
+        artifact = Artifact(artifact_relpath(key), hashlib.sha256(data).hexdigest(), data)
+        final = os.path.join(directory, artifact.path)
+        parent = os.path.dirname(final)
+        try:
+            if parent not in self._made_dirs:
+                os.makedirs(parent, exist_ok=True)
+                self._made_dirs.add(parent)
+            tmp = os.path.join(parent, f".{key}.npz.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o644)
+        except OSError:
+            return artifact  # the driver writes it
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.link(tmp, final)  # FileExistsError when the name is taken: the driver decides
+            dir_fd = os.open(parent, os.O_RDONLY) if os.name != "nt" else -1
+        except OSError:
+            os.close(fd)
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            return artifact
+        os.unlink(tmp)
+        # the row waits for both fsyncs (file, then the directory holding its name)
+        self._jobs.put((directory, key, fd, dir_fd))
+        return Artifact(artifact.path, artifact.checksum, data, staged=True)
+
+    def _sync_loop(self) -> None:
+        while True:
+            directory, key, fd, dir_fd = job = self._jobs.get()
+            try:
+                os.fsync(fd)
+                if dir_fd >= 0:
+                    os.fsync(dir_fd)
+            except OSError:  # never reported durable: the driver writes the file itself
+                job = (directory, "", fd, dir_fd)
+            with self._lock:
+                self._done.append(job)
+
+    def durable(self, directory: str) -> tuple[str, ...]:
+        """Keys under ``directory`` whose artifacts became durable since the last call."""
+        with self._lock:
+            done, self._done = self._done, []
+        keys = []
+        for d, key, fd, dir_fd in done:
+            for f in (fd, dir_fd):
+                if f >= 0:
+                    os.close(f)
+            if key and d == directory:
+                keys.append(key)
+        return tuple(keys)
 
 
 def _to_sql(column: str, value: Any) -> Any:
@@ -386,13 +505,19 @@ class Store:
         self.commit(row, trajectory)
 
     def commit(self, row: dict, trajectory: np.ndarray | None, replace: bool = False,
-               cost_history: np.ndarray | None = None) -> dict:
+               cost_history: np.ndarray | None = None, artifact: Artifact | None = None,
+               durable: bool = False) -> dict:
         """Store a finished run and return the row now in the store for its key.
 
         The artifact goes to disk (temp file, fsync, rename) inside the write transaction, before
         the row commits. Unless ``replace``, a key another process stored first is left untouched
         and that process's row is returned. Rows with a transient status (crashed, timeout) are
         not stored: they are retried next time.
+
+        ``artifact`` (from an :class:`ArtifactWriter` in a worker) replaces ``trajectory``: its bytes
+        are written as above, unless ``durable`` (the worker reported the file durable at its final
+        name): then the driver reads the file back, checks it against the checksum and commits
+        the row in one statement, and writes the bytes itself only if that check fails.
         """
         missing = [c for c in RUN_COLUMNS if c not in row and c not in ("artifact", "checksum")]
         if missing:
@@ -401,15 +526,25 @@ class Store:
         key = row["run_key"]
         if row["status"] in TRANSIENT_STATUSES:
             return row
-        if trajectory is None and row["status"] in _NEEDS_ARTIFACT:
+        if trajectory is not None and artifact is not None:
+            raise ValueError(f"run {key}: give its trajectory or its artifact, not both")
+        if trajectory is None and artifact is None and row["status"] in _NEEDS_ARTIFACT:
             raise ValueError(f"run {key}: status {row['status']!r} needs its trajectory")
         tmp = final = None
         if trajectory is not None:
             data = trajectory_npz_bytes(trajectory, cost_history)
-            row["artifact"] = f"artifacts/{key[:2]}/{key}.npz"
+            row["artifact"] = artifact_relpath(key)
             row["checksum"] = hashlib.sha256(data).hexdigest()
             final = os.path.join(self._dir_str, row["artifact"])
             tmp = _write_atomic(final, data, self._made_dirs)
+        elif artifact is not None:
+            if artifact.path != artifact_relpath(key):
+                raise ValueError(f"run {key}: artifact {artifact.path!r} is not {artifact_relpath(key)!r}")
+            row["artifact"], row["checksum"] = artifact.path, artifact.checksum
+            final = os.path.join(self._dir_str, artifact.path)
+            if durable and self._holds(final, artifact.checksum):
+                return self._commit_durable(row, replace)
+            tmp = _write_atomic(final, artifact.data, self._made_dirs)
         else:
             row["artifact"], row["checksum"] = "", ""
         values = [_to_sql(c, row[c]) for c in RUN_COLUMNS] + [time.time()]
@@ -436,6 +571,27 @@ class Store:
         finally:
             if tmp is not None:
                 os.unlink(tmp)
+        return {c: _from_sql(c, v) for c, v in zip(RUN_COLUMNS, values)}
+
+    @staticmethod
+    def _holds(path: str, checksum: str) -> bool:
+        """The file at ``path`` has SHA-256 ``checksum`` (a few microseconds for a trajectory)."""
+        try:
+            with open(path, "rb") as f:
+                return hashlib.sha256(f.read()).hexdigest() == checksum
+        except OSError:
+            return False
+
+    def _commit_durable(self, row: dict, replace: bool) -> dict:
+        """Commit the row of an artifact already durable at its final name: one INSERT."""
+        values = [_to_sql(c, row[c]) for c in RUN_COLUMNS] + [time.time()]
+        # one statement is one transaction (autocommit): the row commits after its durable file
+        cur = self._db.execute(self._insert_sql["replace" if replace else "ignore"], values)
+        if cur.rowcount == 0:  # another driver stored this key first: keep its run
+            existing = self._select(row["run_key"])
+            if existing is not None:
+                return existing
+            raise StoreError(f"run {row['run_key']} was neither stored nor found in {self.db_path}")
         return {c: _from_sql(c, v) for c, v in zip(RUN_COLUMNS, values)}
 
     # -- quarantine --------------------------------------------------------------------------
