@@ -10,9 +10,12 @@ and against the address of a scheduler with two worker processes started as sepa
 (``dask-scheduler-2``, how a real cluster is used); both need the ``dask`` extra.
 
 Targets (never asserted, see ``extra_info`` and the printed table):
->= 80 runs/s on 2 cores; >= 1.8x from 1 to 2 workers; peak memory (driver + workers) <= 1 GiB.
+>= 80 runs/s on 2 cores; >= 1.8x from 1 to 2 workers (issue 19 item 3: ``speedup_1_to_2`` in the
+``process-2`` row's ``extra_info``); peak memory (driver + workers) <= 1 GiB.
 CPU time per run (driver and workers) is recorded too: on a shared machine wall-clock runs/s
-depend on the other load (also recorded), CPU per run does not.
+depend on the other load (also recorded), CPU per run does not. The driver's figure leaves out
+the memory sampler's own thread (reading every process's PSS costs milliseconds a sample), and
+the sampler reads once a second so that it takes little from the workers it measures.
 
 Run with ``python -m pytest benchmarks/test_experience_throughput.py -s``.
 """
@@ -36,7 +39,7 @@ RESULTS: dict[str, dict] = {}
 
 
 class PeakMemory:
-    """Peak memory of this process and all its descendants, sampled every 0.5 s (reading PSS costs).
+    """Peak memory of this process and all its descendants, sampled every second (reading PSS costs).
 
     ``peak_rss`` sums resident sets, counting shared pages (libraries, numba's LLVM) once per
     process; ``peak_pss`` (Linux) splits each shared page between the processes that map it,
@@ -48,6 +51,7 @@ class PeakMemory:
 
         self._me = psutil.Process()
         self.peak_rss = self.peak_pss = 0
+        self.cpu_s = 0.0  # CPU time of the sampling thread (not the driver's work)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._sample, daemon=True)
 
@@ -63,9 +67,11 @@ class PeakMemory:
         return rss, pss
 
     def _sample(self) -> None:
-        while not self._stop.wait(0.5):
+        while not self._stop.wait(1.0):
+            t0 = time.thread_time()
             rss, pss = self._total()
             self.peak_rss, self.peak_pss = max(self.peak_rss, rss), max(self.peak_pss, pss)
+            self.cpu_s += time.thread_time() - t0
 
     def __enter__(self):
         self.peak_rss, self.peak_pss = self._total()
@@ -173,12 +179,13 @@ def test_experience_throughput(benchmark, specs, kind, workers):
         cpu = {}
 
         def run(store):
-            driver0, workers0 = _cpu_self(), _cpu_children()
+            driver0, workers0, sampler0 = _cpu_self(), _cpu_children(), mem.cpu_s
             try:
                 _, summary = build_experience(specs, store, ex, progress=False)
             finally:
                 store.close()
-            cpu["driver"], cpu["workers"] = _cpu_self() - driver0, _cpu_children() - workers0
+            cpu["workers"] = _cpu_children() - workers0
+            cpu["driver"] = _cpu_self() - driver0 - (mem.cpu_s - sampler0)
             summaries.append(summary)
 
         benchmark.pedantic(run, setup=setup, rounds=1, iterations=1)
@@ -192,4 +199,6 @@ def test_experience_throughput(benchmark, specs, kind, workers):
         "driver_maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "load_average_1min": os.getloadavg()[0],
     }
+    if name == "process-2" and "process-1" in RESULTS:
+        RESULTS[name]["speedup_1_to_2"] = RESULTS[name]["runs_per_s"] / RESULTS["process-1"]["runs_per_s"]
     benchmark.extra_info.update(RESULTS[name])

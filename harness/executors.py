@@ -738,6 +738,7 @@ class Counting(Executor):
     def __init__(self, inner: Executor, progress: Any):
         self.inner, self.progress = inner, progress
         self.kind, self.workers = inner.kind, inner.workers
+        self.reads_driver_files = inner.reads_driver_files
 
     @property
     def default_window(self) -> int:
