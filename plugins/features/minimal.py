@@ -73,9 +73,10 @@ def target_signed_distance(scene, points: np.ndarray) -> np.ndarray:
 
     target = scene.target
     pts = np.asarray(points, dtype=float)
-    d, _ = cylinder_sdf(
+    d = cylinder_sdf(  # the distance alone: its gradient cost as much again and went unused
         target.rotation[None], np.asarray(target.position, dtype=float)[None],
         np.array([target.radius], dtype=float), np.array([0.5 * target.height]), pts.reshape(-1, 3),
+        gradient=False,
     )
     return d[0].reshape(pts.shape[:-1])
 
