@@ -16,6 +16,7 @@ content-addressed, cached, resumable and parallel (docs/design.md §2, §7):
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -497,10 +498,16 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                     waiting[result.key] = result
                     if len(waiting) > 4 * executor.default_window:  # a writer that never reports
                         commit(waiting.pop(next(iter(waiting))), False)
-        finally:
-            # a worker with no later run (the last ones, a crash) never reports: write them here
+        except BaseException:
+            # interrupted: the finished runs still waiting are stored as far as possible
             for outcome in waiting.values():
-                commit(outcome, False)
+                with contextlib.suppress(Exception):
+                    commit(outcome, False)
+            raise
+        # a worker with no later run (the last ones, or one that crashed) never reports: the
+        # driver writes those few artifacts itself from the bytes it holds
+        for outcome in waiting.values():
+            commit(outcome, False)
 
     records = []
     for spec in specs:

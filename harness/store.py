@@ -219,6 +219,8 @@ class ArtifactWriter:
               cost_history: np.ndarray | None = None) -> Artifact:
         data = trajectory_npz_bytes(trajectory, cost_history)
         artifact = Artifact(artifact_relpath(key), hashlib.sha256(data).hexdigest(), data)
+        if os.name == "nt":  # an open file cannot be unlinked there: the driver writes it
+            return artifact
         final = os.path.join(directory, artifact.path)
         parent = os.path.dirname(final)
         try:
@@ -234,7 +236,7 @@ class ArtifactWriter:
             while view:
                 view = view[os.write(fd, view):]
             os.link(tmp, final)  # FileExistsError when the name is taken: the driver decides
-            dir_fd = os.open(parent, os.O_RDONLY) if os.name != "nt" else -1
+            dir_fd = os.open(parent, os.O_RDONLY)
         except OSError:
             os.close(fd)
             with contextlib.suppress(OSError):
