@@ -64,14 +64,27 @@ def subsample(trajectory: np.ndarray, n: int = MAX_WAYPOINTS) -> np.ndarray:
     return traj[np.unique(np.round(np.linspace(0, len(traj) - 1, n)).astype(int))]
 
 
-def _goals(runs, sid: str) -> list[dict]:
+def _goals_by_situation(runs) -> dict[str, list[dict]]:
+    """Every situation's straight-line runs to its goals, cheapest first (failed runs last)."""
     if runs is None or not len(runs):
-        return []
-    rows = runs[runs["situation_id"].astype(str) == sid]  # the straight-line runs to every goal
-    out = [{"yaw_index": int(r["yaw_index"]), "yaw": round(float(r["yaw"]), 4),
-            "cost": None if not np.isfinite(float(r["cost"])) else float(r["cost"]), "status": str(r["status"])}
-           for r in rows.to_dict("records")]
-    return sorted(out, key=lambda g: (g["cost"] is None, g["cost"] if g["cost"] is not None else 0.0))
+        return {}
+    out: dict[str, list[dict]] = {}
+    for r in runs[["situation_id", "yaw_index", "yaw", "cost", "status"]].to_dict("records"):
+        cost = float(r["cost"])
+        out.setdefault(str(r["situation_id"]), []).append(
+            {"yaw_index": int(r["yaw_index"]), "yaw": round(float(r["yaw"]), 4),
+             "cost": None if not np.isfinite(cost) else cost, "status": str(r["status"])})
+    for goals in out.values():
+        goals.sort(key=lambda g: (g["cost"] is None, g["cost"] if g["cost"] is not None else 0.0))
+    return out
+
+
+def _first_choices(choices) -> dict[str, dict]:
+    """A method's first choice row per situation id (one pass, not one filter per situation)."""
+    out: dict[str, dict] = {}
+    for r in choices.to_dict("records") if len(choices) else []:
+        out.setdefault(str(r["situation_id"]), r)
+    return out
 
 
 def _float_or_none(x) -> float | None:
@@ -110,6 +123,7 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
             data.cost_histories[key] = [float(x) for x in history]
 
     specs = {e.name: e for e in suite.experiments}
+    goals = _goals_by_situation(runs)
     trajectories: dict[str, list] = {}
     page_experiments = []
     for exp in experiments:
@@ -122,15 +136,15 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
         if choice is not None and f"fig7_{exp.name}.png" in (renders or {}):
             rendered = str(choice["situation_id"])
         situations = []
+        firsts = [(m, _first_choices(m.choices)) for m in exp.methods]
         for w in worlds_by_split.get(spec.test, []):
             s = w.situation
             sid = s.situation_id
             chosen = []
-            for m in exp.methods:
-                rows = m.choices[m.choices["situation_id"].astype(str) == sid] if len(m.choices) else m.choices
-                if not len(rows):
+            for m, first in firsts:
+                r = first.get(sid)
+                if r is None:
                     continue
-                r = rows.iloc[0]
                 key = str(r["run_key"] or "")
                 if key and key not in trajectories:
                     try:
@@ -150,7 +164,7 @@ def collect_report_data(worlds_by_split: Mapping[str, Sequence[Any]], runs, expe
                 "id": sid, "start": [round(float(x), DIGITS) for x in s.start],
                 "scene": {"table": _prim(s.table), "target": _prim(s.target),
                           "obstacles": [_prim(o) for o in s.obstacles]},
-                "goals": _goals(runs, sid), "choices": chosen,
+                "goals": goals.get(sid, []), "choices": chosen,
                 "render": f"fig7_{exp.name}.png" if rendered == sid else None,
             })
         page_experiments.append({"name": exp.name, "situations": situations})
