@@ -493,6 +493,7 @@ class ProcessExecutor(Executor):
     def _poll(self, w: _Worker, readable: bool, dead: bool, timeout: float, retries: int, queue: deque,
               finished: list) -> None:
         """Handle everything ``w`` has to say: messages, then death or a passed deadline."""
+        heard = readable or dead  # else its sentinel said nothing: it is alive (no waitpid needed)
         while readable:
             try:
                 message = pickle.loads(w.conn.recv_bytes())
@@ -518,7 +519,7 @@ class ProcessExecutor(Executor):
             except (EOFError, OSError):
                 dead = True
                 break
-        if dead or not w.process.is_alive():
+        if dead or (heard and not w.process.is_alive()):
             how = w.describe_exit()
             if not w.tasks:
                 self._discard(w, queue)
