@@ -4,10 +4,15 @@ An optimizer plugin may compile code on first use (the built-in ones: numba kern
 disk, tens of seconds into an empty cache and well under a second from it). Left alone, every
 worker process compiles the same kernels at the same time on its first run, and the screen says
 nothing. Instead, :class:`KernelWarmUp` runs the plugin's ``warm_up(robot_name)``
-(:func:`harness.api.optimizer_warm_up`) once, in one background process started before the goal
-sets, so the compile overlaps the IK; before the first optimizer run the driver waits for it and,
-if that takes more than a moment, says what it waits for. The workers then load the kernels from
-the cache. A warm-up that fails is ignored: the runs meet the same problem and report it.
+(:func:`harness.api.optimizer_warm_up`) in background processes started before the goal sets, so
+the compile overlaps the IK; before the first optimizer run the driver waits for them and, if that
+takes more than a moment, says what it waits for. The workers then load the kernels from the
+cache. A warm-up that fails is ignored: the runs meet the same problem and report it.
+
+An optimizer whose factory lists ``warm_up_parts`` (independent pieces of its warm-up, each
+``warm_up(robot_name, part)``) has them compiled side by side, one process per part up to the
+machine's cores (the built-in CHOMP: two parts of about equal compile time, so an empty cache
+fills in about half the time); one without runs ``warm_up(robot_name)`` in one process.
 
 Only a cluster on other machines (a dask scheduler address) gains nothing from a local compile:
 there the warm-up is skipped and each worker warms itself up as before.
@@ -16,6 +21,7 @@ there the warm-up is skipped and each worker warms itself up as before.
 from __future__ import annotations
 
 import logging
+import os
 
 log = logging.getLogger("harness.warmup")
 
@@ -23,22 +29,52 @@ MESSAGE = ("waiting for the optimizer's kernels: numba compiles them on the firs
            "or after a kernel change (once; cached on disk for later runs)")
 
 
-def _compile(optimizer_name: str, origin: str, robot_name: str, parent_death_signal: bool) -> None:
-    """In the background process: the optimizer's warm-up, as a worker would run it."""
+def _factory(optimizer_name: str, origin: str):
+    from harness.experience import _optimizer_factory
+
+    return _optimizer_factory(optimizer_name, origin)
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))  # the cores this process may use, not the machine's
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+def warm_up_parts(factory, cores: int | None = None) -> list:
+    """The warm-up's processes: one list of parts each (``[None]``: the whole ``warm_up(robot)``).
+
+    The factory's ``warm_up_parts`` dealt round-robin over at most ``cores`` processes (default:
+    the machine's); a factory without parts, or a single core, gives one process doing everything.
+    """
+    parts = tuple(getattr(factory, "warm_up_parts", None) or ())
+    n = min(len(parts), cores or _cores())
+    if n <= 1:
+        return [[None]]
+    return [list(parts[i::n]) for i in range(n)]
+
+
+def _compile(optimizer_name: str, origin: str, robot_name: str, parts: list, parent_death_signal: bool) -> None:
+    """In a background process: the optimizer's warm-up (these ``parts`` of it), as a worker would run it."""
     from harness.api import optimizer_warm_up
     from harness.executors import _set_parent_death_signal, single_thread_environment
-    from harness.experience import _optimizer_factory
 
     if parent_death_signal:  # a killed driver leaves no compiling orphan behind, as with the workers
         _set_parent_death_signal()
     single_thread_environment()  # the same thread limits (and so the same compiled code paths) as a worker
-    hook = optimizer_warm_up(_optimizer_factory(optimizer_name, origin))
-    if hook is not None:
-        hook(robot_name)
+    hook = optimizer_warm_up(_factory(optimizer_name, origin))
+    if hook is None:
+        return
+    for part in parts:
+        if part is None:
+            hook(robot_name)
+        else:
+            hook(robot_name, part)
 
 
 class KernelWarmUp:
-    """The optimizer's warm-up in a background process (see the module docstring).
+    """The optimizer's warm-up in background processes (see the module docstring).
 
     Use as ``warm = KernelWarmUp(...).start()`` before the goal sets and ``warm.wait()`` before
     the first optimizer run; ``stop()`` ends it when no run is left to compute.
@@ -48,38 +84,46 @@ class KernelWarmUp:
         self.args = (optimizer_name, origin, robot_name)
         remote = getattr(executor, "kind", "") == "dask" and getattr(executor, "scheduler", None)
         self.enabled = not remote
-        self._proc = None
+        self._procs: list = []
 
     def start(self) -> KernelWarmUp:
         if self.enabled:
             import multiprocessing
             import threading
 
+            try:
+                groups = warm_up_parts(_factory(self.args[0], self.args[1]))
+            except Exception:  # noqa: BLE001 - the runs meet the same problem and report it
+                groups = [[None]]
             ctx = multiprocessing.get_context("spawn")
             # PDEATHSIG fires when the thread that started the child exits: only safe from the main thread
             pdeath = threading.current_thread() is threading.main_thread()
-            self._proc = ctx.Process(target=_compile, args=(*self.args, pdeath), daemon=True,
-                                     name="harness-kernel-warm-up")
-            self._proc.start()
+            for i, parts in enumerate(groups):
+                proc = ctx.Process(target=_compile, args=(*self.args, parts, pdeath), daemon=True,
+                                   name=f"harness-kernel-warm-up-{i}")
+                proc.start()
+                self._procs.append(proc)
         return self
 
     def wait(self) -> None:
         """Block until the warm-up is over, saying so on stderr if it takes more than 2 s."""
         from harness.progress import Waiting
 
-        if self._proc is None:
+        if not self._procs:
             return
-        if self._proc.is_alive():
+        if any(proc.is_alive() for proc in self._procs):
             with Waiting("kernels", MESSAGE, after_s=2.0):
-                self._proc.join()
-        self._proc.join()
-        if self._proc.exitcode not in (0, None):
-            log.debug("the kernel warm-up process exited with %s", self._proc.exitcode)
-        self._proc = None
+                for proc in self._procs:
+                    proc.join()
+        for proc in self._procs:
+            proc.join()
+            if proc.exitcode not in (0, None):
+                log.debug("the kernel warm-up process %s exited with %s", proc.name, proc.exitcode)
+        self._procs = []
 
     def before_runs(self, specs: list, store, fresh: bool) -> None:
         """Before the experience: wait when some run is to be computed, else end the warm-up."""
-        if self._proc is None:
+        if not self._procs:
             return
         if fresh or any(spec.key not in store for spec in specs):
             self.wait()
@@ -87,8 +131,9 @@ class KernelWarmUp:
             self.stop()
 
     def stop(self) -> None:
-        if self._proc is not None:
-            if self._proc.is_alive():
-                self._proc.kill()
-            self._proc.join(5)
-            self._proc = None
+        for proc in self._procs:
+            if proc.is_alive():
+                proc.kill()
+        for proc in self._procs:
+            proc.join(5)
+        self._procs = []

@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics
+from harness.world import kernels as _kernels
+from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics
 
 
 @njit(cache=True, error_model="numpy")
@@ -66,7 +67,7 @@ def link_frames(Q, parent, placement, axis, link_joint, link_place, sphere_link,
                               + Rl[t, l, i, 2] * sphere_local[s, 2] + Pl[t, l, i])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _ball_gap(x0, x1, x2, c, b, radius):
     """|x - c[b]| - radius[b]: a lower bound on the distance of x from anything in that ball."""
     d0 = x0 - c[b, 0]
@@ -75,7 +76,7 @@ def _ball_gap(x0, x1, x2, c, b, radius):
     return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[b]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _sphere_pair_gap(X, t, i, j, bound_ij, q):
     """|X[t, i] - X[t, j]| - bound_ij[q]: the clearance of grown spheres i and j at row t."""
     e0 = X[t, i, 0] - X[t, j, 0]
@@ -272,3 +273,7 @@ def broad_phase(X, bound, sphere_link, box_R, box_p, box_half, box_radius, cyl_R
                 if _sphere_pair_gap(X, t, i, j, bound_ij, q) <= 0.0:
                     near_self[t, p] = True
                     break
+
+
+# the kinematics and SDFs compiled into these kernels: their file keys the cache too
+cache_depends_on(globals(), _kernels)

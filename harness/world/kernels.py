@@ -16,19 +16,71 @@ live here once; :mod:`harness.world.scene` (vectorised numpy) and :mod:`harness.
   T_k = T_parent(k) · placement[k] · Rot(axis[k], q_k);
 - :func:`sphere_center` -- a body sphere's world centre from its joint's pose.
 
-All are ``inline="always"``: numba pastes them into the caller, so a caller that only reads the
-distance pays nothing for the gradient, and passing scalars instead of array views keeps the
-innermost loops free of allocations. ``cache=True`` as everywhere; note that numba's on-disk cache
-is keyed on the *caller's* source file, so after editing this module delete the callers'
-``__pycache__/*.nbi``/``*.nbc`` (or touch the caller files) to force a recompile.
+:func:`box_sdf` and :func:`forward_kinematics` are ``inline="always"``: numba pastes them into
+the caller, so a caller that only reads the distance pays nothing for the gradient (LLVM, left to
+itself, calls both instead: measured 3 % slower iterations for the kinematics). The smaller
+:func:`cylinder_sdf` is an ordinary compiled function, which LLVM inlines into every caller all
+the same (no call is left in the callers' machine code; same speed, same results): numba's own
+inlining re-types and re-lowers the body at every call site, and the cylinder's four sites in the
+obstacle kernel cost about 2.8 s of its compile (issue 19 item 4). Passing scalars instead of array
+views keeps the innermost loops free of allocations. ``cache=True`` as everywhere.
 ``error_model="numpy"``: a zero division gives inf/NaN instead of raising (the callers check for
 non-finite results).
+
+numba keys a cached function on its own source file alone, yet the machine code it caches
+includes these functions: :func:`cache_depends_on` adds this module's file (and any other a caller
+names) to what the callers' caches are checked against, so that an edit here, or a pull that
+changes this file, recompiles them instead of loading code built from the old helpers.
 """
 
 from __future__ import annotations
 
+import os
+import warnings
+
 import numpy as np
 from numba import njit
+
+
+def _file_hash(path: str) -> str:
+    import hashlib
+
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def cache_depends_on(namespace: dict, *modules) -> None:
+    """Make every ``cache=True`` dispatcher defined in ``namespace`` (a module's ``globals()``)
+    recompile when the source file of any of ``modules`` changes, not only when its own does.
+
+    Call it at the end of a module whose compiled functions call compiled code of other modules
+    (inlined or linked, the callee's machine code is part of the caller's cache entry), naming
+    those modules and the modules they in turn call into. numba checks a cache index against the
+    stamp of the function's file (a hash of its source) that it took when the dispatcher was
+    created; the stamp becomes that plus a hash of each dependency's source, so a changed
+    dependency makes the index stale exactly as an edit of the caller's own file does
+    (tests/world/test_kernel_cache.py).
+    Without numba's cache internals (another numba version) the dispatchers are not cached at all
+    rather than risk stale code.
+    """
+    from numba.core.caching import NullCache
+    from numba.core.registry import CPUDispatcher
+
+    stamps = tuple((os.path.basename(m.__file__), _file_hash(m.__file__)) for m in modules)
+    name = namespace["__name__"]
+    for obj in list(namespace.values()):
+        if not isinstance(obj, CPUDispatcher) or obj.py_func.__module__ != name:
+            continue
+        cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
+        if cache_file is None:  # cache=False, or numba's cache is laid out differently
+            if getattr(obj, "_cache", None) is not None and not isinstance(obj._cache, NullCache):
+                warnings.warn(f"{obj.__name__}: numba's cache has no index stamp here; not caching it",
+                              RuntimeWarning, stacklevel=2)
+                obj._cache = NullCache()
+            continue
+        own = getattr(obj, "_own_source_stamp", cache_file._source_stamp)  # a second call replaces, not nests
+        obj._own_source_stamp = own
+        cache_file._source_stamp = (own, stamps)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -91,7 +143,7 @@ def box_sdf(R, c, half, b, p0, p1, p2):
             R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * g2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def cylinder_sdf(R, c, radius, half_height, b, p0, p1, p2):
     """Exact SDF of capped cylinder ``b`` (axis = local z) at (p0, p1, p2) and its world gradient.
 

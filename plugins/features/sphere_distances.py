@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, sphere_center
+from harness.world import kernels as _kernels
+from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics, sphere_center
 
 
 def _rotation_batch(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -102,3 +103,7 @@ def sphere_distances(chain, arrays, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
             f(arrays.cyl_radius, dtype=float).ravel(), f(arrays.cyl_half_height, dtype=float).ravel(),
             centres, sdf)
     return centres, sdf
+
+
+# the kinematics and SDFs compiled into the kernel: their file keys the cache too
+cache_depends_on(globals(), _kernels)

@@ -128,13 +128,17 @@ class Chomp(Optimizer):
     version = "1"
     _free_goal = False
 
+    #: independent pieces of :meth:`warm_up` that separate processes can compile at once
+    #: (harness/warmup.py); ``warm_up(robot)`` without a part does them all
+    warm_up_parts = ("descent", "check")
+
     @staticmethod
-    def warm_up(robot_name: str = "panda") -> float:
+    def warm_up(robot_name: str = "panda", part: str | None = None) -> float:
         """Compile (or load from numba's cache) the kernels; see the module's :func:`warm_up`.
 
         Looked up by the experience builder's per-worker warm-up on the optimizer class.
         """
-        return warm_up(robot_name)
+        return warm_up(robot_name, part)
 
     def __init__(
         self,
@@ -220,11 +224,8 @@ class Chomp(Optimizer):
         return run
 
     # ------------------------------------------------------------------ the run
-    def descend(self, problem: Problem, xi0: np.ndarray, field=None) -> DescentResult:
-        """Run the covariant descent from ``xi0`` (no collision check, no timing)."""
-        metric = smoothness_metric(self.n_waypoints, self._free_goal)
-        field = self.obstacle_field(problem) if field is None else field
-        params = {
+    def _descent_params(self) -> dict:
+        return {
             "learning_rate": self.learning_rate,
             "learning_rate_decay": self.learning_rate_decay,
             "smoothness_cost_weight": self.smoothness_cost_weight,
@@ -233,6 +234,12 @@ class Chomp(Optimizer):
             "convergence_tolerance": self.convergence_tolerance,
             "joint_update_limit": self.joint_update_limit,
         }
+
+    def descend(self, problem: Problem, xi0: np.ndarray, field=None) -> DescentResult:
+        """Run the covariant descent from ``xi0`` (no collision check, no timing)."""
+        metric = smoothness_metric(self.n_waypoints, self._free_goal)
+        field = self.obstacle_field(problem) if field is None else field
+        params = self._descent_params()
         from harness_plugins.optimizers.chomp_kernel import FastObstacleCost
         from harness_plugins.optimizers.covariant_numba import fused_descent
 
@@ -294,12 +301,20 @@ class Chomp(Optimizer):
             )
 
 
-def warm_up(robot_name: str = "panda") -> float:
+def warm_up(robot_name: str = "panda", part: str | None = None) -> float:
     """Compile the numba kernels of both optimizers and of the collision check, or load them from
     numba's on-disk cache.
 
-    A process's first run otherwise pays for it (tens of seconds into an empty cache, ~0.2 s from
+    A process's first run otherwise pays for it (tens of seconds into an empty cache, ~0.3 s from
     the cache); an executor's per-worker warm-up can call this. Returns the seconds it took.
+
+    ``part`` (one of :attr:`Chomp.warm_up_parts`; ``None``: all) lets two processes share an empty
+    cache's compile (harness/warmup.py): ``"descent"`` compiles the obstacle kernel and the
+    compiled descent (:func:`~harness_plugins.optimizers.covariant_numba.descend`); ``"check"``
+    first the descent's step helpers, which the ``"descent"`` process then finds in the cache
+    while it is still compiling the obstacle kernel
+    (:func:`~harness_plugins.optimizers.covariant_numba.compile_step_helpers`), then the
+    collision check's kernels. The two take about as long.
     """
     from harness_plugins.optimizers.goalset_chomp import GoalSetChomp, project_goal
 
@@ -307,20 +322,34 @@ def warm_up(robot_name: str = "panda") -> float:
     from harness.world.robot import load_robot
     from harness.world.scene import Box, Cylinder, Scene
 
+    if part not in (None, *Chomp.warm_up_parts):
+        raise ValueError(f"part must be one of {Chomp.warm_up_parts} or None, got {part!r}")
     t0 = time.perf_counter()
     robot = load_robot(robot_name)
     scene = Scene(Box((0.8, 1.2, 0.2), (0.75, 0.0, 0.1)), Cylinder(0.03, 0.2, (0.55, 0.0, 0.3)))
     region = grasp_region_for(scene, 0.0, robot)
     goal, _ = project_goal(robot, region, robot.nominal)
-    for cls in (Chomp, GoalSetChomp):
-        opt = cls(max_iterations=1, n_waypoints=8)
-        problem = Problem(robot, scene, robot.nominal, goal, region)
-        run = opt.descend(problem, opt.initial_trajectory(problem))
-    # the python-fcl judge's compiled broad phase (harness.world.cull): the trajectory check and
-    # a single-configuration query
-    checker = _collision_checker(robot, scene)
-    checker.trajectory_first_contact(run.trajectory, approach_fraction=opt.target_approach_fraction)
-    checker.in_collision(goal, allow_target_contact=True)
+    problem = Problem(robot, scene, robot.nominal, goal, region)
+    if part == "check":
+        from harness_plugins.optimizers.covariant_numba import compile_step_helpers
+
+        opt = GoalSetChomp(max_iterations=1, n_waypoints=8)
+        compile_step_helpers(opt.obstacle_field(problem), opt.initial_trajectory(problem),
+                             smoothness_metric(opt.n_waypoints, True), robot=robot, region=region,
+                             **opt._descent_params())
+    if part in (None, "descent"):
+        for cls in (Chomp, GoalSetChomp):
+            opt = cls(max_iterations=1, n_waypoints=8)
+            opt.descend(problem, opt.initial_trajectory(problem))
+    if part in (None, "check"):
+        # the python-fcl judge's compiled kernels (harness.world.cull): the trajectory check, once
+        # on segments the scene clears (the self-collision culling runs only there), and a
+        # single-configuration query
+        checker = _collision_checker(robot, scene)
+        line = straight_line(robot.nominal, goal, 8)
+        checker.trajectory_first_contact(line, approach_fraction=Chomp().target_approach_fraction)
+        checker.trajectory_first_contact(np.stack([robot.nominal, robot.nominal]))
+        checker.in_collision(goal, allow_target_contact=True)
     return time.perf_counter() - t0
 
 

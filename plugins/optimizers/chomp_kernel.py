@@ -38,11 +38,13 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from harness_plugins.optimizers import arc_length as _arc_length
 from harness_plugins.optimizers.arc_length import TANGENT_EPS
 from numba import njit
 
+from harness.world import kernels as _kernels
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
-from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, sphere_center
+from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics, sphere_center
 
 
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
@@ -55,7 +57,7 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
             np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _potential(d, eps):
     """CHOMP's potential c(d) and dc/dd (harness.world.potential), (0, 0) beyond ``eps``."""
     if d < 0.0:
@@ -427,3 +429,7 @@ class FastObstacleCost:
         grad = np.empty_like(xi)
         f = obstacle_cost_and_gradient(xi, *self.args, grad, *self._work[T])
         return float(f), grad
+
+
+# the obstacle kernel's cache is stale when the helpers it compiles in change (TANGENT_EPS included)
+cache_depends_on(globals(), _kernels, _arc_length)

@@ -20,11 +20,14 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from harness_plugins.optimizers import arc_length as _arc_length
+from harness_plugins.optimizers import chomp_kernel as _chomp_kernel
 from harness_plugins.optimizers.chomp_kernel import chain_arguments, obstacle_cost_and_gradient
 from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
 
-from harness.world.kernels import forward_kinematics
+from harness.world import kernels as _kernels
+from harness.world.kernels import cache_depends_on, forward_kinematics
 
 CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
 # |h| the loop must reach before it may declare convergence (Goal Set CHOMP's final projection
@@ -375,28 +378,60 @@ def _metric_arguments(n_waypoints: int, free_goal: bool) -> tuple[np.ndarray, np
     return chol_l, chol_m, np.ascontiguousarray(metric.A_inv[:, -1])
 
 
-def fused_descent(field, xi0: np.ndarray, metric, *, learning_rate: float, learning_rate_decay: float,
-                  smoothness_cost_weight: float, obstacle_cost_weight: float, max_iterations: int,
-                  convergence_tolerance: float, joint_update_limit: float | None, robot, region=None,
-                  feasible_tol: float = FEASIBLE_TOL):
-    """:func:`descend` with the arguments of ``covariant_descent``; returns a ``DescentResult``.
-
-    ``field`` is a :class:`~harness_plugins.optimizers.chomp_kernel.FastObstacleCost`; ``region``
-    the grasp region when ``metric.free_goal`` (checked with :func:`grasp_matches` by the caller).
-    """
-    from harness_plugins.optimizers.covariant import DescentResult
-
+def descent_arguments(field, xi0: np.ndarray, metric, *, learning_rate: float, learning_rate_decay: float,
+                      smoothness_cost_weight: float, obstacle_cost_weight: float, max_iterations: int,
+                      convergence_tolerance: float, joint_update_limit: float | None, robot, region=None,
+                      feasible_tol: float = FEASIBLE_TOL) -> tuple:
+    """The arguments of :func:`descend` (``xi`` a fresh C-ordered copy of ``xi0``), as
+    :func:`fused_descent` passes them: one place fixes their numba types."""
     xi = np.array(xi0, dtype=np.float64, order="C")
     chol_l, chol_m, a_col = metric_arguments(metric)
     history = np.full(int(max_iterations) + 1, np.nan)
-    status, iterations, U, f_prior, f_obs = descend(
-        xi, field.args, float(smoothness_cost_weight), float(obstacle_cost_weight), float(learning_rate),
-        float(learning_rate_decay), int(max_iterations), float(convergence_tolerance),
-        -1.0 if joint_update_limit is None else float(joint_update_limit),
-        np.ascontiguousarray(robot.lower, dtype=np.float64), np.ascontiguousarray(robot.upper, dtype=np.float64),
-        chol_l, chol_m, a_col, bool(metric.free_goal), grasp_arguments(robot, region),
-        float(feasible_tol), history,
-    )
+    return (xi, field.args, float(smoothness_cost_weight), float(obstacle_cost_weight), float(learning_rate),
+            float(learning_rate_decay), int(max_iterations), float(convergence_tolerance),
+            -1.0 if joint_update_limit is None else float(joint_update_limit),
+            np.ascontiguousarray(robot.lower, dtype=np.float64), np.ascontiguousarray(robot.upper, dtype=np.float64),
+            chol_l, chol_m, a_col, bool(metric.free_goal), grasp_arguments(robot, region),
+            float(feasible_tol), history)
+
+
+def compile_step_helpers(field, xi0: np.ndarray, metric, **params) -> None:
+    """Compile (or load from numba's cache) the step helpers of :func:`descend` --
+    :func:`_goal_residual` and :func:`_update` with the functions they call -- for the argument
+    types :func:`descend` gives them (``params`` as for :func:`fused_descent`).
+
+    For a parallel warm-up (:func:`harness_plugins.optimizers.chomp.warm_up`): run in a second
+    process while the first compiles the obstacle kernel, which :func:`descend` needs before them,
+    these land in the on-disk cache in time, and the first process loads them instead of compiling
+    them (numba looks in its cache before it compiles a callee). Nothing is returned or kept.
+    """
+    (xi, kernel, lam, w, rate, _, _, _, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+     grasp, _, _) = descent_arguments(field, xi0, metric, **params)
+    # the arrays scratch() would allocate (C-ordered, writable: the same numba types)
+    T, n = xi.shape
+    N = T - 1 if free_goal else T - 2
+    g_obs, grad, G, delta = np.zeros((T, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
+    h, C = np.empty(5), np.empty((5, n))
+    _goal_residual(xi, kernel, grasp, h, C)
+    _update(xi, g_obs, lam, w, rate, joint_update_limit, lower, upper, chol_l, chol_m, a_col, free_goal,
+            h, C, grad, G, delta)
+
+
+def fused_descent(field, xi0: np.ndarray, metric, **params):
+    """:func:`descend` with the arguments of ``covariant_descent``; returns a ``DescentResult``.
+
+    ``field`` is a :class:`~harness_plugins.optimizers.chomp_kernel.FastObstacleCost`; ``region``
+    the grasp region when ``metric.free_goal`` (checked with :func:`grasp_matches` by the caller);
+    ``params`` as for :func:`descent_arguments` (learning_rate, learning_rate_decay,
+    smoothness_cost_weight, obstacle_cost_weight, max_iterations, convergence_tolerance,
+    joint_update_limit, robot, region, feasible_tol).
+    """
+    from harness_plugins.optimizers.covariant import DescentResult
+
+    args = descent_arguments(field, xi0, metric, **params)
+    xi, history = args[0], args[-1]
+    smoothness_cost_weight, obstacle_cost_weight = args[2], args[3]
+    status, iterations, U, f_prior, f_obs = descend(*args)
     message = f"non-finite cost or gradient at iteration {iterations}" if status == DIVERGED else ""
     return DescentResult(
         trajectory=xi, cost=float(U),
@@ -404,3 +439,7 @@ def fused_descent(field, xi0: np.ndarray, metric, *, learning_rate: float, learn
         status=STATUS_NAMES[status], iterations=int(iterations),
         cost_history=history[: iterations + 1].copy(), message=message,
     )
+
+
+# descend links in the obstacle kernel and the kinematics: their files key this module's cache too
+cache_depends_on(globals(), _chomp_kernel, _kernels, _arc_length)
