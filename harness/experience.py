@@ -142,7 +142,7 @@ class RunOutcome:
     trajectory: np.ndarray | None
     cost_history: np.ndarray | None = None  # OptimizerResult.cost_history, kept in the artifact
     artifact: Artifact | None = None        # written by the worker (StoredRun) instead of the arrays
-    durable: tuple[str, ...] = ()           # keys of earlier runs of this process now durable (StoredRun)
+    settled: tuple[tuple[str, bool], ...] = ()  # earlier runs' artifacts (key, durable), StoredRun
 
 
 @dataclass
@@ -329,10 +329,10 @@ class StoredRun:
 
     For an executor whose workers share the driver's files (``Executor.reads_driver_files``).
     Serialising, hashing and the two fsyncs of each artifact then happen in the workers, in
-    parallel, the fsyncs in the background while the next run computes
+    parallel, the file work in the background while the next run computes
     (:class:`~harness.store.ArtifactWriter`); the driver verifies the file and commits the row
-    once a later outcome of the same process lists the run in ``durable``. The outcome carries
-    the artifact's bytes instead of the arrays, so the driver can still write the file itself.
+    once a later outcome of the same process lists the run as durable in ``settled``. The outcome
+    carries the artifact's bytes instead of the arrays, so the driver can still write the file.
     """
 
     def __init__(self, directory: str):
@@ -344,7 +344,7 @@ class StoredRun:
         artifact = None
         if outcome.trajectory is not None:
             artifact = writer.write(self.directory, spec.key, outcome.trajectory, outcome.cost_history)
-        return RunOutcome(outcome.key, outcome.row, None, None, artifact, writer.durable(self.directory))
+        return RunOutcome(outcome.key, outcome.row, None, None, artifact, writer.settled(self.directory))
 
     def __repr__(self) -> str:
         return f"StoredRun({self.directory!r})"
@@ -448,7 +448,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
     computed = cached = 0
     # outcomes whose artifact a worker is still making durable (StoredRun), oldest first
     waiting: dict[str, RunOutcome] = {}
-    durable: set[str] = set()  # reported durable before their own outcome arrived
+    settled: dict[str, bool] = {}  # reported before their own outcome arrived (any order is fine)
 
     def commit(outcome: RunOutcome, on_disk: bool) -> None:
         nonlocal computed
@@ -484,16 +484,15 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                     computed += 1
                     bar.computed(rows[spec.key]["status"])
                     continue
-                for key in result.durable:
+                for key, on_disk in result.settled:
                     if key in waiting:
-                        commit(waiting.pop(key), True)
+                        commit(waiting.pop(key), on_disk)
                     else:
-                        durable.add(key)
+                        settled[key] = on_disk
                 if result.artifact is None or not result.artifact.staged:
                     commit(result, False)
-                elif result.key in durable:
-                    durable.discard(result.key)
-                    commit(result, True)
+                elif result.key in settled:
+                    commit(result, settled.pop(result.key))
                 else:
                     waiting[result.key] = result
                     if len(waiting) > 4 * executor.default_window:  # a writer that never reports

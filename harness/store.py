@@ -171,9 +171,10 @@ class Artifact:
     """A run's artifact as a worker sends it to the driver (:class:`ArtifactWriter`).
 
     ``data`` are the file's bytes, so the driver can always write the file itself. ``staged``: the
-    worker already put the file at its final name and is making it durable in the background; it
-    says so later (:meth:`ArtifactWriter.durable`), and only then may the driver commit the row
-    without writing the file again (:meth:`Store.commit` with ``durable=True``).
+    worker named the file at its final name and its thread is syncing it; a later result of the
+    same process says whether that worked (:meth:`ArtifactWriter.settled`), and only if it did
+    may the driver commit the row without writing the file (:meth:`Store.commit` with
+    ``durable=True``).
     """
 
     path: str       # relative to the store directory (the row's ``artifact``)
@@ -183,27 +184,29 @@ class Artifact:
 
 
 class ArtifactWriter:
-    """Writes run artifacts in a worker process; their two fsyncs run in a background thread
+    """Writes run artifacts from a worker process, the file work in a background thread
     (docs/design.md §7; issue 19 item 3).
 
     :meth:`write` serialises and hashes the trajectory, writes a temp file and hard-links it to the
     final name, which succeeds only if no file has that name (a file another run's row vouches
-    for is never replaced here), and hands the file and its directory to the thread to fsync.
-    The run's result goes back at once; :meth:`durable` reports, with a later result of the same
-    process, which artifacts are on disk for good. The fsyncs' latency (milliseconds on a busy
-    disk) thus overlaps the next run instead of stalling this worker or the driver, and their
-    CPU is spent in parallel in the workers. One writer per process (:meth:`for_process`).
+    for is never replaced here; then the driver writes it), and hands the file and its directory
+    to the thread to fsync, so the run's result goes back without waiting for the disk.
+    :meth:`settled` reports, with a later result of the same process, which artifacts are on disk
+    for good. The fsyncs' latency (milliseconds on a busy disk) thus overlaps the next run instead
+    of stalling this worker or the driver, and their CPU is spent in parallel in the workers. One
+    writer per process (:meth:`for_process`).
     """
 
     _instance: ArtifactWriter | None = None
     _instance_pid = -1
+    MAX_BEHIND = 2  # artifacts waiting for their fsyncs before a run waits for the thread
 
     def __init__(self):
         import queue
         import threading
 
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
-        self._done: list[tuple[str, str, int, int]] = []  # (directory, key, file fd, directory fd)
+        self._done: list[tuple[str, str, bool]] = []  # (directory, key, durable at its final name)
         self._lock = threading.Lock()
         self._made_dirs: set[str] = set()
         self._thread = threading.Thread(target=self._sync_loop, name="harness-artifact-fsync", daemon=True)
@@ -217,6 +220,7 @@ class ArtifactWriter:
 
     def write(self, directory: str, key: str, trajectory: np.ndarray,
               cost_history: np.ndarray | None = None) -> Artifact:
+        """Write the artifact's file and name it; its fsyncs are left to the thread."""
         data = trajectory_npz_bytes(trajectory, cost_history)
         artifact = Artifact(artifact_relpath(key), hashlib.sha256(data).hexdigest(), data)
         if os.name == "nt":  # an open file cannot be unlinked there: the driver writes it
@@ -235,7 +239,7 @@ class ArtifactWriter:
             view = memoryview(data)
             while view:
                 view = view[os.write(fd, view):]
-            os.link(tmp, final)  # FileExistsError when the name is taken: the driver decides
+            os.link(tmp, final)  # FileExistsError when the name is taken: the driver writes it
             dir_fd = os.open(parent, os.O_RDONLY)
         except OSError:
             os.close(fd)
@@ -243,34 +247,34 @@ class ArtifactWriter:
                 os.unlink(tmp)
             return artifact
         os.unlink(tmp)
-        # the row waits for both fsyncs (file, then the directory holding its name)
+        # the thread needs the interpreter lock after each system call, and a run holds it for
+        # milliseconds at a time: when it falls behind, this run waits (releasing the lock) for it
+        while self._jobs.qsize() >= self.MAX_BEHIND:
+            time.sleep(0.0005)
         self._jobs.put((directory, key, fd, dir_fd))
         return Artifact(artifact.path, artifact.checksum, data, staged=True)
 
     def _sync_loop(self) -> None:
         while True:
-            directory, key, fd, dir_fd = job = self._jobs.get()
+            directory, key, fd, dir_fd = self._jobs.get()
             try:
-                os.fsync(fd)
-                if dir_fd >= 0:
-                    os.fsync(dir_fd)
-            except OSError:  # never reported durable: the driver writes the file itself
-                job = (directory, "", fd, dir_fd)
+                os.fsync(fd)  # the named file's bytes, then the directory entry naming it
+                os.fsync(dir_fd)
+                placed = True
+            except OSError:  # the disk refused: the driver writes the file itself
+                placed = False
+            finally:
+                os.close(fd)
+                os.close(dir_fd)
             with self._lock:
-                self._done.append(job)
+                self._done.append((directory, key, placed))
 
-    def durable(self, directory: str) -> tuple[str, ...]:
-        """Keys under ``directory`` whose artifacts became durable since the last call."""
+    def settled(self, directory: str) -> tuple[tuple[str, bool], ...]:
+        """``(key, durable)`` of the artifacts under ``directory`` the thread finished since the
+        last call: ``durable`` if at the final name and synced, else left to the driver."""
         with self._lock:
             done, self._done = self._done, []
-        keys = []
-        for d, key, fd, dir_fd in done:
-            for f in (fd, dir_fd):
-                if f >= 0:
-                    os.close(f)
-            if key and d == directory:
-                keys.append(key)
-        return tuple(keys)
+        return tuple((key, placed) for d, key, placed in done if d == directory)
 
 
 def _to_sql(column: str, value: Any) -> Any:

@@ -16,10 +16,14 @@ from harness.experience import StoredRun, build_experience, execute_run
 from harness.store import ArtifactWriter, Store, artifact_relpath, trajectory_npz_bytes
 
 
-def _wait_durable(directory: str, key: str, timeout: float = 30.0) -> None:
+def _settled(directory: str, key: str, timeout: float = 30.0) -> bool:
+    """Whether this process's writer put ``key``'s artifact durably at its final name."""
     writer, deadline = ArtifactWriter.for_process(), time.monotonic() + timeout
-    while key not in writer.durable(directory):
-        assert time.monotonic() < deadline, "the writer never reported the artifact durable"
+    while True:
+        got = dict(writer.settled(directory))
+        if key in got:
+            return got[key]
+        assert time.monotonic() < deadline, "the writer never settled the artifact"
         time.sleep(0.01)
 
 
@@ -31,8 +35,8 @@ def test_a_worker_written_artifact_holds_the_bytes_the_driver_would_write(fake_p
     reference = execute_run(spec)
     expected = trajectory_npz_bytes(reference.trajectory, reference.cost_history)
     assert outcome.artifact.data == expected
+    assert _settled(directory, spec.key)
     assert (tmp_path / artifact_relpath(spec.key)).read_bytes() == expected
-    _wait_durable(directory, spec.key)
     with Store.open(tmp_path) as store:
         row = store.commit(outcome.row, None, artifact=outcome.artifact, durable=True)
         assert row["checksum"] == outcome.artifact.checksum
@@ -44,7 +48,7 @@ def test_the_driver_rewrites_a_reported_artifact_that_does_not_verify(fake_plugi
     spec = workload.specs(fake_plugins.plugins, n_situations=1, n_goals=1)[0]
     directory = os.path.abspath(tmp_path)
     outcome = StoredRun(directory)(spec)
-    _wait_durable(directory, spec.key)
+    assert _settled(directory, spec.key)
     final = tmp_path / artifact_relpath(spec.key)
     final.write_bytes(b"not the trajectory")  # something else wrote to the cache meanwhile
     with Store.open(tmp_path) as store:
