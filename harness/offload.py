@@ -7,12 +7,19 @@ the features and the fitted learners, that came on top of everything else and se
 memory. Inside :func:`render_process`, :func:`render_picture` sends each picture to one spawned
 child process instead (it imports numpy, the robot model and pybullet, nothing else), and the
 memory goes back to the system when the block ends. Outside the block it draws in-process.
+
+:func:`submit_png` hands a picture over and returns at once, so the driver goes on (the run writes
+its leaderboard and draws the matplotlib figures meanwhile, docs/design.md §7); a
+:class:`PendingImages` holds the PNGs by name and waits for one only when it is read.
 """
 
 from __future__ import annotations
 
 import contextlib
 import contextvars
+import time
+from collections.abc import Mapping
+from concurrent.futures import Future
 from typing import Iterator
 
 _POOL: contextvars.ContextVar = contextvars.ContextVar("harness_render_pool", default=None)
@@ -52,3 +59,65 @@ def render_picture(picture, situation, robot, width: int = 960, height: int = 72
 
         return draw(picture, situation, robot, width, height)
     return pool.submit(_draw, picture, situation, width, height).result()
+
+
+def _draw_png(picture, situation, width: int, height: int) -> bytes:
+    """In the child: the picture drawn and encoded (the PNG encoder's time stays there too)."""
+    from harness.report.render import to_png
+
+    return to_png(_draw(picture, situation, width, height))
+
+
+def submit_png(picture, situation, robot, width: int = 960, height: int = 720) -> Future:
+    """The PNG of :func:`render_picture`, as a future: drawn in the child process of the enclosing
+    :func:`render_process`, else here and now (an already finished future)."""
+    pool = _POOL.get()
+    if pool is not None:
+        return pool.submit(_draw_png, picture, situation, width, height)
+    from harness.report.pictures import render_picture as draw
+    from harness.report.render import to_png
+
+    done: Future = Future()
+    try:
+        done.set_result(to_png(draw(picture, situation, robot, width, height)))
+    except Exception as exc:  # noqa: BLE001 - raised where the image is read, as from the child
+        done.set_exception(exc)
+    return done
+
+
+class PendingImages(Mapping):
+    """PNG bytes by file name, each from a :func:`submit_png` future: the names are known at once,
+    reading an image waits for it. ``wall_s``: from the first submission until the last image was
+    ready (the pictures' own drawing time, whatever the driver did meanwhile)."""
+
+    def __init__(self, futures: Mapping[str, Future] | None = None):
+        self._futures: dict[str, Future] = dict(futures or {})
+        self._started = time.monotonic()
+        self._finished = self._started
+
+    def add(self, name: str, future: Future) -> None:
+        if not self._futures:
+            self._started = time.monotonic()
+        future.add_done_callback(self._note_done)
+        self._futures[name] = future
+
+    def _note_done(self, _future: Future) -> None:
+        self._finished = max(self._finished, time.monotonic())
+
+    @property
+    def wall_s(self) -> float:
+        for f in self._futures.values():
+            f.result()
+        return max(0.0, self._finished - self._started)
+
+    def __getitem__(self, name: str) -> bytes:
+        return self._futures[name].result()
+
+    def __contains__(self, name: object) -> bool:  # Mapping's own would read (and wait for) the image
+        return name in self._futures
+
+    def __iter__(self):
+        return iter(self._futures)
+
+    def __len__(self) -> int:
+        return len(self._futures)

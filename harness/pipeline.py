@@ -6,6 +6,7 @@ Each stage is a function of its inputs and the suite's seeds (docs/design.md §2
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -97,62 +98,65 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     robot = load_robot(suite.robot)
     store = Store.open(cache)
     reps: list[_Replication] = []
-    try:
-        with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
-            # the optimizer's kernels compile in the background while the goal sets are built
-            warm = KernelWarmUp(suite.optimizer.plugin, plugins.get("optimizers", suite.optimizer.plugin).origin,
-                                suite.robot, ex).start()
-            try:
-                for r in range(suite.replications):
-                    if suite.replications > 1:
-                        log.info("replication %d of %d", r + 1, suite.replications)
-                    reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
-                                           opt_params, feature_plugins, method_factories, stage, shard, warm))
-            finally:
-                warm.stop()
-        if shard is not None:  # a CI-matrix shard stops after its slice of the experience
-            from harness.shards import write_shard_summary
+    # the render process, if pictures are drawn, lives until the outputs are written: they are
+    # drawn there while the driver writes the leaderboard and the figures (harness/offload.py)
+    with contextlib.ExitStack() as renders:
+        try:
+            with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
+                # the optimizer's kernels compile in the background while the goal sets are built
+                warm = KernelWarmUp(suite.optimizer.plugin, plugins.get("optimizers", suite.optimizer.plugin).origin,
+                                    suite.robot, ex).start()
+                try:
+                    for r in range(suite.replications):
+                        if suite.replications > 1:
+                            log.info("replication %d of %d", r + 1, suite.replications)
+                        reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
+                                               opt_params, feature_plugins, method_factories, stage, shard, warm))
+                finally:
+                    warm.stop()
+            if shard is not None:  # a CI-matrix shard stops after its slice of the experience
+                from harness.shards import write_shard_summary
 
-            done = write_shard_summary(out, suite, shard, [rep.summary for rep in reps])
-            shard_errors = sum(v for k, v in done["failures"].items() if k in RUN_ERROR_STATUSES)
-            return RunResult(exit_code=EXIT_FAILED if shard_errors else EXIT_OK, out_dir=out, shard=done)
-        first = reps[0]
-        experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
-        images = None
-        if suite.report.render and suite.report.figures:
-            from harness.report.pictures import report_images
+                done = write_shard_summary(out, suite, shard, [rep.summary for rep in reps])
+                shard_errors = sum(v for k, v in done["failures"].items() if k in RUN_ERROR_STATUSES)
+                return RunResult(exit_code=EXIT_FAILED if shard_errors else EXIT_OK, out_dir=out, shard=done)
+            first = reps[0]
+            experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
+            images = None
+            if suite.report.render and suite.report.figures:
+                from harness.report.pictures import report_images
 
-            # pictures show situations of replication 0 (situation ids repeat across replications)
-            with Waiting("renders", "drawing the report's pictures (pybullet)"), render_process():
+                # pictures show situations of replication 0 (situation ids repeat across replications);
+                # write_outputs records their drawing time as the stage "renders"
+                renders.enter_context(render_process())
                 images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
-            stage("renders")
-        from harness.report.explore import collect_report_data  # report browser, OMPL progress
+            from harness.report.explore import collect_report_data  # report browser, OMPL progress
 
-        report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images,
-                                          history_experiments=experiments)
-    finally:
-        store.close()
+            report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images,
+                                              history_experiments=experiments)
+        finally:
+            store.close()
 
-    summaries = [rep.summary for rep in reps]
-    failures: dict[str, int] = {}
-    for sm in summaries:
-        for k, v in dict(sm.failures).items():
-            failures[k] = failures.get(k, 0) + v
-    dataset = {
-        "situations": {split: len(ws) for split, ws in first.worlds.items()},
-        "optimizer_runs": sum(sm.optimizer_runs for sm in summaries),
-        "cached_runs": sum(sm.cached_runs for sm in summaries),
-        "wall_s": round(time.monotonic() - t0, 2),
-        "experience_wall_s": round(sum(sm.wall_s for sm in summaries), 2),
-        "failures": failures,
-        "stages_s": stages,
-        "noise_floor_pct": first.noise_floor,
-        "replications": suite.replications,
-    }
-    runs = _stack([rep.runs for rep in reps])
-    table = _stack([rep.table for rep in reps])
-    leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
-                                figures=suite.report.figures, extra_images=images, report_data=report_data)
+        summaries = [rep.summary for rep in reps]
+        failures: dict[str, int] = {}
+        for sm in summaries:
+            for k, v in dict(sm.failures).items():
+                failures[k] = failures.get(k, 0) + v
+        dataset = {
+            "situations": {split: len(ws) for split, ws in first.worlds.items()},
+            "optimizer_runs": sum(sm.optimizer_runs for sm in summaries),
+            "cached_runs": sum(sm.cached_runs for sm in summaries),
+            "wall_s": round(time.monotonic() - t0, 2),
+            "experience_wall_s": round(sum(sm.wall_s for sm in summaries), 2),
+            "failures": failures,
+            "stages_s": stages,
+            "noise_floor_pct": first.noise_floor,
+            "replications": suite.replications,
+        }
+        runs = _stack([rep.runs for rep in reps])
+        table = _stack([rep.table for rep in reps])
+        leaderboard = write_outputs(out, suite, str(suite_path), experiments, runs, table, dataset,
+                                    figures=suite.report.figures, extra_images=images, report_data=report_data)
     failed = (sum(v for k, v in failures.items() if k in RUN_ERROR_STATUSES)
               + sum(m.error is not None for e in experiments for m in e.methods))
     return RunResult(exit_code=EXIT_FAILED if failed else EXIT_OK, out_dir=out, leaderboard=leaderboard)

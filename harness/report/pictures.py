@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,6 @@ from harness.report.render import (
     annotate,
     cost_colours,
     render_scene,
-    to_png,
 )
 
 log = logging.getLogger("harness")
@@ -246,8 +246,10 @@ def representative_choice(choices):
 
 
 def report_images(worlds_by_split, runs, experiments, store, robot, suite, width: int = 960,
-                  height: int = 720) -> dict[str, bytes]:
-    """The PNGs the HTML report embeds (``write_outputs(extra_images=...)``).
+                  height: int = 720) -> Mapping[str, bytes]:
+    """The PNGs the HTML report embeds (``write_outputs(extra_images=...)``), by file name; inside
+    :func:`harness.offload.render_process` they are drawn in its child process while the caller
+    goes on, and reading one waits for it (:class:`harness.offload.PendingImages`).
 
     * ``fig7_<experiment>.png`` per experiment: the test situation with the median loss of the
       best method (lowest mean loss over min, the oracle aside), its chosen goal beside the best
@@ -258,9 +260,9 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
 
     A picture whose data does not exist is left out (logged), never drawn from made-up data.
     """
-    from harness.offload import render_picture as offloaded  # in a child process inside render_process()
+    from harness.offload import PendingImages, submit_png  # in a child process inside render_process()
 
-    images: dict[str, bytes] = {}
+    images = PendingImages()
     specs = {e.name: e for e in suite.experiments}
     for exp in experiments:
         spec = specs.get(exp.name)
@@ -277,7 +279,7 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
         trajectory, why = load_trajectory(store, choice.get("run_key"))
         title = f"{exp.name}: {w.situation.situation_id}, median loss of {method.label}"
         pic = choice_picture(w.situation, goals, choice, method.label, trajectory, title, note=why)
-        images[f"fig7_{exp.name}.png"] = to_png(offloaded(pic, w.situation, robot, width, height))
+        images.add(f"fig7_{exp.name}.png", submit_png(pic, w.situation, robot, width, height))
     if suite.experiments:
         split, index = suite.experiments[0].test, suite.report.polar_situation
         ws = worlds_by_split.get(split, [])
@@ -286,7 +288,7 @@ def report_images(worlds_by_split, runs, experiments, store, robot, suite, width
             goals, note = situation_goals(w.situation, runs, w.goal_set)
             title = f"{w.situation.situation_id}: every goal by final cost"
             pic = goals_picture(w.situation, goals, title, note)
-            images["fig4_scene.png"] = to_png(offloaded(pic, w.situation, robot, width, height))
+            images.add("fig4_scene.png", submit_png(pic, w.situation, robot, width, height))
         else:
             log.warning("report: polar_situation %d is outside split %s (%d situations)",
                         index, split, len(ws))

@@ -6,11 +6,12 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import pandas as pd
 
 from harness.evaluation import ExperimentResult
+from harness.offload import PendingImages
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
 
@@ -79,7 +80,7 @@ def _setup_lines(suite) -> list[str]:
 
 def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[ExperimentResult], runs: pd.DataFrame,
                   features: pd.DataFrame | None, dataset: dict, figures: bool = True,
-                  extra_images: dict[str, bytes] | None = None, report_data=None) -> dict:
+                  extra_images: Mapping[str, bytes] | None = None, report_data=None) -> dict:
     """Write every output of docs/design.md §6 into ``out_dir`` and return the leaderboard dict.
 
     Files: ``leaderboard.json`` (schema 1, validated), ``leaderboard.md``, ``leaderboard.csv``,
@@ -110,8 +111,12 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         from harness.report.figures import render_figures
 
         images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
-    for name, png in (extra_images or {}).items():
+    for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here
         images[name if name.endswith(".png") else f"{name}.png"] = png
+    if isinstance(extra_images, PendingImages) and len(extra_images) and "stages_s" in board["dataset"]:
+        # drawn in the render process while the lines above ran: their time is known only now
+        board["dataset"]["stages_s"]["renders"] = round(extra_images.wall_s, 2)
+        _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     if images:
         (out / "figures").mkdir(exist_ok=True)
         for name, png in images.items():
