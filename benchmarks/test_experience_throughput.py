@@ -17,6 +17,9 @@ depend on the other load (also recorded), CPU per run does not. The driver's fig
 the memory sampler's own thread (reading every process's PSS costs milliseconds a sample), and
 the sampler reads once a second so that it takes little from the workers it measures.
 
+``test_experience_scaling_1_to_2_alternating`` measures the 1 -> 2 ratio with both pools warm and
+the runs built in alternating chunks, so that other load on a shared machine hits both alike.
+
 Run with ``python -m pytest benchmarks/test_experience_throughput.py -s``.
 """
 
@@ -202,3 +205,53 @@ def test_experience_throughput(benchmark, specs, kind, workers):
     if name == "process-2" and "process-1" in RESULTS:
         RESULTS[name]["speedup_1_to_2"] = RESULTS[name]["runs_per_s"] / RESULTS["process-1"]["runs_per_s"]
     benchmark.extra_info.update(RESULTS[name])
+
+
+SCALING_CHUNKS = int(os.environ.get("HARNESS_BENCH_CHUNKS", "4"))
+
+
+def test_experience_scaling_1_to_2_alternating(benchmark, specs):
+    """The 1 -> 2 worker ratio with both pools warm and the runs cut into chunks built in turn
+    (1, 2, 2, 1, 1, 2, ...) into fresh stores, so both pools see the same share of whatever else
+    the machine is doing (issue 19 item 3: >= 1.8x). Each chunk is a complete build_experience."""
+    from harness.executors import make_executor
+    from harness.experience import build_experience
+    from harness.store import Store
+
+    chunks = [specs[i::SCALING_CHUNKS] for i in range(SCALING_CHUNKS)]
+    wall = {1: 0.0, 2: 0.0}
+    driver_cpu = {1: 0.0, 2: 0.0}
+    worker_cpu = {1: 0.0, 2: 0.0}
+    loads = []
+    with make_executor("process", workers=1) as ex1, make_executor("process", workers=2) as ex2:
+        pools = {1: ex1, 2: ex2}
+        for w, ex in pools.items():  # warm every worker outside the clock (see above)
+            with tempfile.TemporaryDirectory() as warm, Store.open(warm) as store:
+                build_experience(specs[-8 * w:], store, ex, progress=False)
+
+        def run():
+            for i, chunk in enumerate(chunks):
+                for w in ((1, 2) if i % 4 in (0, 3) else (2, 1)):
+                    with tempfile.TemporaryDirectory() as d, Store.open(d) as store:
+                        driver0, workers0 = _cpu_self(), _cpu_children()
+                        _, summary = build_experience(chunk, store, pools[w], progress=False)
+                        driver_cpu[w] += _cpu_self() - driver0
+                        worker_cpu[w] += _cpu_children() - workers0
+                    assert summary.optimizer_runs == len(chunk)
+                    wall[w] += summary.wall_s
+                    loads.append(os.getloadavg()[0])
+
+        benchmark.pedantic(run, rounds=1, iterations=1)
+    n = len(specs)
+    info = {
+        "runs_per_s_1": n / wall[1], "runs_per_s_2": n / wall[2], "speedup_1_to_2": wall[1] / wall[2],
+        "driver_cpu_ms_per_run_1": 1e3 * driver_cpu[1] / n, "driver_cpu_ms_per_run_2": 1e3 * driver_cpu[2] / n,
+        "worker_cpu_ms_per_run_1": 1e3 * worker_cpu[1] / n, "worker_cpu_ms_per_run_2": 1e3 * worker_cpu[2] / n,
+        "load_average_1min": max(loads), "chunks": SCALING_CHUNKS,
+    }
+    benchmark.extra_info.update(info)
+    print(f"\n  alternating {SCALING_CHUNKS} chunks: 1 worker {info['runs_per_s_1']:.1f} runs/s, 2 workers "
+          f"{info['runs_per_s_2']:.1f} runs/s: {info['speedup_1_to_2']:.2f}x; driver CPU/run "
+          f"{info['driver_cpu_ms_per_run_1']:.2f} / {info['driver_cpu_ms_per_run_2']:.2f} ms, workers "
+          f"{info['worker_cpu_ms_per_run_1']:.1f} / {info['worker_cpu_ms_per_run_2']:.1f} ms; load up to "
+          f"{max(loads):.1f}")
