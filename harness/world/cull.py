@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from harness.world import kernels as _kernels
-from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics
+from harness.world.kernels import box_distance, cache_depends_on, cylinder_sdf, forward_kinematics
 
 
 @njit(cache=True, error_model="numpy")
@@ -120,7 +120,7 @@ def scene_segments(X, dq, motion_bound, bound, box_R, box_p, box_half, box_radiu
             for b in range(nb):
                 c = _ball_gap(x0, x1, x2, box_p, b, box_radius) - bound[s]
                 if not c > reach:
-                    c = box_sdf(box_R, box_p, box_half, b, x0, x1, x2)[0] - bound[s]
+                    c = box_distance(box_R, box_p, box_half, b, x0, x1, x2) - bound[s]
                 clear[t, b, s] = c
             for b in range(nc):
                 c = _ball_gap(x0, x1, x2, cyl_p, b, cyl_radius) - bound[s]
@@ -248,7 +248,7 @@ def broad_phase(X, bound, sphere_link, box_R, box_p, box_half, box_radius, cyl_R
                 if b < nb:
                     if _ball_gap(x0, x1, x2, box_p, b, box_radius) > bound[s]:
                         continue
-                    d = box_sdf(box_R, box_p, box_half, b, x0, x1, x2)[0]
+                    d = box_distance(box_R, box_p, box_half, b, x0, x1, x2)
                 else:
                     c = b - nb
                     if _ball_gap(x0, x1, x2, cyl_p, c, cyl_radius) > bound[s]:

@@ -8,22 +8,24 @@ live here once; :mod:`harness.world.scene` (vectorised numpy) and :mod:`harness.
 (``tests/world/test_kernels.py``).
 
 - :func:`box_sdf`, :func:`cylinder_sdf` -- the exact signed distance of one box / capped cylinder
-  of a :class:`harness.world.scene.SceneArrays` and its world gradient, the same formulas and the
-  same tie-breaking as :func:`harness.world.scene.box_sdf` / :func:`~harness.world.scene.cylinder_sdf`
-  (inside a box the gradient is the normal of the deepest face, the first one on ties);
+  of a :class:`harness.world.scene.SceneArrays` and its world gradient (:func:`box_distance`: the
+  distance alone), the same formulas and the same tie-breaking as
+  :func:`harness.world.scene.box_sdf` / :func:`~harness.world.scene.cylinder_sdf` (inside a box
+  the gradient is the normal of the deepest face, the first one on ties);
 - :func:`forward_kinematics` -- world rotation, origin and axis of every joint of the serial
   revolute chain (:class:`harness.world.robot.KinematicChain`):
   T_k = T_parent(k) · placement[k] · Rot(axis[k], q_k);
 - :func:`sphere_center` -- a body sphere's world centre from its joint's pose.
 
 :func:`box_sdf` and :func:`forward_kinematics` are ``inline="always"``: numba pastes them into
-the caller, so a caller that only reads the distance pays nothing for the gradient (LLVM, left to
-itself, calls both instead: measured 3 % slower iterations for the kinematics). The smaller
-:func:`cylinder_sdf` is an ordinary compiled function, which LLVM inlines into every caller all
+the caller (LLVM, left to itself, calls both instead: measured 3 % slower iterations for the
+kinematics). The others are ordinary compiled functions, which LLVM inlines into every caller all
 the same (no call is left in the callers' machine code; same speed, same results): numba's own
 inlining re-types and re-lowers the body at every call site, and the cylinder's four sites in the
-obstacle kernel cost about 2.8 s of its compile (issue 19 item 4). Passing scalars instead of array
-views keeps the innermost loops free of allocations. ``cache=True`` as everywhere.
+obstacle kernel cost about 2.8 s of its compile (issue 19 item 4). :func:`box_distance` is the box's
+distance alone for the sites that need no gradient (LLVM drops the gradient's arithmetic there).
+Passing scalars instead of array views keeps the innermost loops free of allocations.
+``cache=True`` as everywhere.
 ``error_model="numpy"``: a zero division gives inf/NaN instead of raising (the callers check for
 non-finite results).
 
@@ -141,6 +143,14 @@ def box_sdf(R, c, half, b, p0, p1, p2):
             R[b, 0, 0] * g0 + R[b, 0, 1] * g1 + R[b, 0, 2] * g2,
             R[b, 1, 0] * g0 + R[b, 1, 1] * g1 + R[b, 1, 2] * g2,
             R[b, 2, 0] * g0 + R[b, 2, 1] * g1 + R[b, 2, 2] * g2)
+
+
+@njit(cache=True, error_model="numpy")
+def box_distance(R, c, half, b, p0, p1, p2):
+    """The distance of :func:`box_sdf` alone, from the same arithmetic (numba pastes box_sdf in
+    here once; LLVM drops the unused gradient and inlines this small function at the callers'
+    distance-only sites, so those sites are not compiled again each)."""
+    return box_sdf(R, c, half, b, p0, p1, p2)[0]
 
 
 @njit(cache=True, error_model="numpy")

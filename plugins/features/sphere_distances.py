@@ -20,7 +20,13 @@ import numpy as np
 from numba import njit
 
 from harness.world import kernels as _kernels
-from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics, sphere_center
+from harness.world.kernels import (
+    box_distance,
+    cache_depends_on,
+    cylinder_sdf,
+    forward_kinematics,
+    sphere_center,
+)
 
 
 def _rotation_batch(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -76,7 +82,7 @@ def _kernel(q, parent, placement, axis, sphere_joint, sphere_offset,
             # distance only: the inlined gradient arithmetic is dead code the compiler drops
             best = np.inf
             for b in range(box_h.shape[0]):
-                best = min(best, box_sdf(box_R, box_c, box_h, b, p0, p1, p2)[0])
+                best = min(best, box_distance(box_R, box_c, box_h, b, p0, p1, p2))
             for b in range(cyl_r.shape[0]):
                 best = min(best, cylinder_sdf(cyl_R, cyl_c, cyl_r, cyl_hh, b, p0, p1, p2)[0])
             sdf[k, s] = best

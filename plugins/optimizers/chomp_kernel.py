@@ -44,7 +44,14 @@ from numba import njit
 
 from harness.world import kernels as _kernels
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
-from harness.world.kernels import box_sdf, cache_depends_on, cylinder_sdf, forward_kinematics, sphere_center
+from harness.world.kernels import (
+    box_distance,
+    box_sdf,
+    cache_depends_on,
+    cylinder_sdf,
+    forward_kinematics,
+    sphere_center,
+)
 
 
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
@@ -57,7 +64,7 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
             np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")  # tiny: costs no compile time inlined
 def _potential(d, eps):
     """CHOMP's potential c(d) and dc/dd (harness.world.potential), (0, 0) beyond ``eps``."""
     if d < 0.0:
@@ -131,7 +138,7 @@ def obstacle_cost_and_gradient(
                 box_bound_lo[k, b] -= step
                 box_near[k, b] = np.inf
                 if box_bound_lo[k, b] <= reach:
-                    dg = box_sdf(box_R, box_p, box_half, b, gc0, gc1, gc2)[0]
+                    dg = box_distance(box_R, box_p, box_half, b, gc0, gc1, gc2)
                     box_bound_lo[k, b] = dg
                     if dg <= reach:
                         box_near[k, b] = dg
@@ -183,7 +190,7 @@ def obstacle_cost_and_gradient(
                 lim = box_bound[b] + reach
                 if dx * dx + dy * dy + dz * dz > lim * lim:
                     continue
-                d = box_sdf(box_R, box_p, box_half, b, p0, p1, p2)[0]
+                d = box_distance(box_R, box_p, box_half, b, p0, p1, p2)
                 if d < best:
                     best, best_b = d, b
             for b in range(nc):

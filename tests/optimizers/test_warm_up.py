@@ -51,8 +51,8 @@ print(json.dumps({"before": before, "after": signatures(), "statuses": results})
 
 
 def _python(code: str, env: dict | None = None) -> dict:
-    out = subprocess.run([sys.executable, "-c", _SIGNATURES + code], cwd=REPO, capture_output=True, text=True,
-                         timeout=900, env={**os.environ, **(env or {})})
+    out = subprocess.run([sys.executable, "-c", _SIGNATURES + code], check=False, cwd=REPO, capture_output=True,
+                         text=True, timeout=900, env={**os.environ, **(env or {})})
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
 

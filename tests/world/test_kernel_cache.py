@@ -44,8 +44,8 @@ CALLER = textwrap.dedent("""
 def _call(tmp_path) -> str:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"),
            "PYTHONPATH": os.pathsep.join([str(tmp_path), str(REPO), os.environ.get("PYTHONPATH", "")])}
-    out = subprocess.run([sys.executable, "-c", "import cache_test_caller as c; print(c.caller())"], cwd=tmp_path,
-                         env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", "import cache_test_caller as c; print(c.caller())"], check=False,
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout.strip()
 
