@@ -494,6 +494,7 @@ class ProcessExecutor(Executor):
               finished: list) -> None:
         """Handle everything ``w`` has to say: messages, then death or a passed deadline."""
         heard = readable or dead  # else its sentinel said nothing: it is alive (no waitpid needed)
+        drain = dead
         while readable:
             try:
                 message = pickle.loads(w.conn.recv_bytes())
@@ -514,6 +515,12 @@ class ProcessExecutor(Executor):
                     w._arm(now, timeout)
                 else:
                     w.deadline, w.started = math.inf, False
+            if not drain:
+                if w.process.is_alive():
+                    # one message per wake-up: the selector is level-triggered, so a message
+                    # still in the pipe wakes the next wait (Connection.poll builds a selector)
+                    break
+                drain = True  # it died: read everything it sent before handling its death
             try:
                 readable = w.conn.poll(0)
             except (EOFError, OSError):

@@ -474,6 +474,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
 
         # workers that share the driver's files write the artifacts themselves (StoredRun)
         run = StoredRun(os.path.abspath(store.directory)) if executor.reads_driver_files else execute_run
+        max_waiting = 4 * executor.default_window
         try:
             for spec, result in executor.run(run, missing(), window=executor.default_window,
                                              timeout_s=timeout_s, retries=retries, warm_up=warm_up_run):
@@ -495,7 +496,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                     commit(result, settled.pop(result.key))
                 else:
                     waiting[result.key] = result
-                    if len(waiting) > 4 * executor.default_window:  # a writer that never reports
+                    if len(waiting) > max_waiting:  # a writer that never reports
                         commit(waiting.pop(next(iter(waiting))), False)
         except BaseException:
             # interrupted: the finished runs still waiting are stored as far as possible
