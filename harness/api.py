@@ -9,7 +9,7 @@ A plugin registers a *factory* (usually the class itself) under a name. Besides 
 members (``solve``; ``columns`` and ``compute``; ``fit`` and ``score`` or ``choose``) the core may use
 these optional members, each with the default that applies when a plugin does not define it. The
 core reads them only through the functions of this module (:func:`optimizer_warm_up`,
-:func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
+:func:`optimizer_warm_up_parts`, :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
 :func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`check_plugin_params`), never
 by probing plugins itself.
 
@@ -20,6 +20,10 @@ optimizer ``warm_up``       none                       ``factory.warm_up(robot_n
                                                        set-up (imports, compiled kernels), called
                                                        once per worker before its first run,
                                                        outside the run's time limit
+optimizer                   ``()``                     names of independent pieces of ``warm_up``,
+``warm_up_parts``                                      each ``warm_up(robot_name, part)``: a fresh
+                                                       checkout compiles them in one process each
+                                                       (harness/warmup.py)
 optimizer ``n_waypoints``   ``64``                     T of the trajectories ``solve`` returns; the
                                                        features' straight lines have as many rows
 optimizer ``version``       ``"0"``                    part of every cache key: bump it when the
@@ -419,6 +423,12 @@ def optimizer_warm_up(factory: Callable[..., Any]) -> Callable[[str], Any] | Non
     """The optimizer's ``warm_up(robot_name)``, or ``None`` when it has none."""
     hook = _member(factory, "warm_up", None)
     return hook if callable(hook) else None
+
+
+def optimizer_warm_up_parts(factory: Callable[..., Any]) -> tuple[str, ...]:
+    """The names of the optimizer's independent ``warm_up`` parts (``()``: one ``warm_up`` only)."""
+    parts = _member(factory, "warm_up_parts", ()) if optimizer_warm_up(factory) is not None else ()
+    return tuple(str(p) for p in parts or ())
 
 
 def check_plugin_params(instance: Any) -> None:
