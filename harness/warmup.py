@@ -48,7 +48,9 @@ def warm_up_parts(factory, cores: int | None = None) -> list:
     The factory's ``warm_up_parts`` dealt round-robin over at most ``cores`` processes (default:
     the machine's); a factory without parts, or a single core, gives one process doing everything.
     """
-    parts = tuple(getattr(factory, "warm_up_parts", None) or ())
+    from harness.api import optimizer_warm_up_parts
+
+    parts = optimizer_warm_up_parts(factory)
     n = min(len(parts), cores or _cores())
     if n <= 1:
         return [[None]]
