@@ -38,6 +38,9 @@ from harness.progress import ExperienceProgress
 from harness.store import RUN_COLUMNS, STORE_SCHEMA, Artifact, ArtifactWriter, Store
 
 MAX_ERROR_CHARS = 20_000
+# the longest a finished run waits for its worker to report its artifact durable before the
+# driver writes the file itself and commits the row (docs/design.md §7)
+DURABLE_WAIT_S = 0.5
 _IDENTITY = ("situation_id", "split", "yaw_index", "yaw")  # per spec, not per key (see build_experience)
 
 
@@ -435,7 +438,9 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
         One row per spec, in spec order, columns :data:`~harness.store.RUN_COLUMNS`.
     summary : ExperienceSummary
 
-    Each row is committed as soon as its run finishes; on ``KeyboardInterrupt`` the committed rows
+    Each row is committed as soon as its run finishes (a run whose worker writes its artifact, once
+    the worker reports the file durable, or after ``DURABLE_WAIT_S`` by the driver's own write); on
+    ``KeyboardInterrupt`` the committed rows
     stay and the exception propagates (the CLI exits 130). Crashed and timed-out runs are in the
     table but not stored, so the next build tries them again.
     """
@@ -446,8 +451,9 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
     rows: dict[str, dict] = {}
     quarantined_before = len(store.quarantined)
     computed = cached = 0
-    # outcomes whose artifact a worker is still making durable (StoredRun), oldest first
-    waiting: dict[str, RunOutcome] = {}
+    # outcomes whose artifact a worker is still making durable (StoredRun), oldest first, with
+    # the time each arrived: none waits longer than DURABLE_WAIT_S for its worker's report
+    waiting: dict[str, tuple[RunOutcome, float]] = {}
     settled: dict[str, bool] = {}  # reported before their own outcome arrived (any order is fine)
 
     def commit(outcome: RunOutcome, on_disk: bool) -> None:
@@ -487,7 +493,7 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                     continue
                 for key, on_disk in result.settled:
                     if key in waiting:
-                        commit(waiting.pop(key), on_disk)
+                        commit(waiting.pop(key)[0], on_disk)
                     else:
                         settled[key] = on_disk
                 if result.artifact is None or not result.artifact.staged:
@@ -495,18 +501,25 @@ def build_experience(specs: list[RunSpec], store: Store, executor: Executor, fre
                 elif result.key in settled:
                     commit(result, settled.pop(result.key))
                 else:
-                    waiting[result.key] = result
-                    if len(waiting) > max_waiting:  # a writer that never reports
-                        commit(waiting.pop(next(iter(waiting))), False)
+                    waiting[result.key] = (result, time.monotonic())
+                # a finished run is committed promptly even when its worker's report is late (a
+                # slow disk, a long next run) or never comes: the driver then writes the file itself
+                now = time.monotonic()
+                while waiting:
+                    key, (outcome, arrived) = next(iter(waiting.items()))
+                    if len(waiting) <= max_waiting and now - arrived < DURABLE_WAIT_S:
+                        break
+                    del waiting[key]
+                    commit(outcome, False)
         except BaseException:
             # interrupted: the finished runs still waiting are stored as far as possible
-            for outcome in waiting.values():
+            for outcome, _ in waiting.values():
                 with contextlib.suppress(Exception):
                     commit(outcome, False)
             raise
         # a worker with no later run (the last ones, or one that crashed) never reports: the
         # driver writes those few artifacts itself from the bytes it holds
-        for outcome in waiting.values():
+        for outcome, _ in waiting.values():
             commit(outcome, False)
 
     records = []

@@ -87,3 +87,36 @@ def test_process_workers_write_the_artifacts_and_every_committed_row_verifies(fa
     with Store.open(tmp_path / "serial") as store, make_executor("serial") as ex:
         reference, _ = build_experience(specs, store, ex, progress=False)
     assert list(table["checksum"]) == list(reference["checksum"])  # the same bytes either way
+
+
+class _NeverReports:
+    """An executor whose workers share the driver's files but never report an artifact durable
+    (a slow disk, a stuck fsync thread): each run's outcome arrives with an empty ``settled``."""
+
+    kind, workers, default_window, reads_driver_files = "fake", 1, 4, True
+
+    def __init__(self, store: Store):
+        self.store, self.committed_before_next = store, []
+
+    def run(self, fn, items, window=None, timeout_s=None, retries=0, warm_up=None):
+        import dataclasses
+
+        for spec in items:
+            self.committed_before_next.append(len(self.store))
+            yield spec, dataclasses.replace(fn(spec), settled=())
+
+
+def test_a_run_whose_report_never_comes_is_committed_within_the_wait_bound(fake_plugins, tmp_path, monkeypatch):
+    """Rows must not pile up waiting for reports: past DURABLE_WAIT_S (here 0) the driver writes
+    the file itself, so by the next result every earlier run is committed."""
+    import harness.experience as experience_module
+
+    monkeypatch.setattr(experience_module, "DURABLE_WAIT_S", 0.0)
+    specs = workload.specs(fake_plugins.plugins, n_situations=2, n_goals=4)
+    with Store.open(tmp_path) as store:
+        ex = _NeverReports(store)
+        build_experience(specs, store, ex, progress=False)
+        assert ex.committed_before_next == list(range(len(specs)))
+        assert len(store) == len(specs)
+        for spec in specs:
+            assert store.get(spec.key) is not None  # each verifies against its checksum
