@@ -9,7 +9,7 @@ child process instead (it imports numpy, the robot model and pybullet, nothing e
 memory goes back to the system when the block ends. Outside the block it draws in-process.
 
 :func:`submit_png` hands a picture over and returns at once, so the driver goes on (the run writes
-its leaderboard and draws the matplotlib figures meanwhile, docs/design.md §7); a
+its leaderboard and draws the matplotlib figures meanwhile, docs/design.md §3); a
 :class:`PendingImages` holds the PNGs by name and waits for one only when it is read.
 """
 
@@ -90,8 +90,8 @@ class PendingImages(Mapping):
     reading an image waits for it. ``wall_s``: from the first submission until the last image was
     ready (the pictures' own drawing time, whatever the driver did meanwhile)."""
 
-    def __init__(self, futures: Mapping[str, Future] | None = None):
-        self._futures: dict[str, Future] = dict(futures or {})
+    def __init__(self):
+        self._futures: dict[str, Future] = {}  # filled by add(), which also notes when each is done
         self._started = time.monotonic()
         self._finished = self._started
 
