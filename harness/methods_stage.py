@@ -34,7 +34,7 @@ import time
 import traceback
 import uuid
 from contextlib import contextmanager
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -110,23 +110,39 @@ class Offered:
         return len(self.situation_ids)
 
     def situations(self) -> list[tuple[str, GoalTable, GoalTable]]:
-        hit = _CUT.get(self.token) if self.token else None
+        return _CUT.get(self.token, self._cut) if self.token else self._cut()
+
+    def _cut(self) -> list[tuple[str, GoalTable, GoalTable]]:
+        out = []
+        for k, sid in enumerate(self.situation_ids):
+            rows = self.frame.iloc[self.bounds[k]:self.bounds[k + 1]].reset_index(drop=True)
+            shown = _OfferedRows(rows, self.feature_columns, self.trajectory, dict(self.extras))
+            hidden = shown.without_outcomes()
+            out.append((sid, _OfferedRows(hidden.frame, hidden.feature_columns, None, hidden.extras), shown))
+        return out
+
+
+class _Kept:
+    """What this process built or loaded for a token, the oldest dropped first beyond ``size``
+    entries: the cache behind :meth:`Offered.situations` and :meth:`Parcel.get`. Tokens are fresh
+    per experiment, so an entry is never stale, only no longer asked for."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._items: dict[str, Any] = {}
+
+    def get(self, token: str, make: Callable[[], Any]) -> Any:
+        hit = self._items.get(token)
         if hit is None:
-            hit = []
-            for k, sid in enumerate(self.situation_ids):
-                rows = self.frame.iloc[self.bounds[k]:self.bounds[k + 1]].reset_index(drop=True)
-                shown = _OfferedRows(rows, self.feature_columns, self.trajectory, dict(self.extras))
-                hidden = shown.without_outcomes()
-                hit.append((sid, _OfferedRows(hidden.frame, hidden.feature_columns, None, hidden.extras), shown))
-            if self.token:
-                while len(_CUT) >= _CUT_KEPT:
-                    _CUT.pop(next(iter(_CUT)))
-                _CUT[self.token] = hit
+            hit = make()
+            while len(self._items) >= self.size:
+                self._items.pop(next(iter(self._items)))
+            self._items[token] = hit
         return hit
 
 
-_CUT: dict[str, list] = {}  # per process: Offered.token -> its situations, cut out (oldest first)
-_CUT_KEPT = 4               # an experiment's validation and test situations, and the next one's
+_CUT = _Kept(4)       # Offered.token -> its situations cut out: an experiment's validation and test, the next one's
+_PARCELS = _Kept(10)  # Parcel.token -> its value: one experiment's five parcels, and the next one's
 
 
 class Parcel:
@@ -153,14 +169,11 @@ class Parcel:
     def get(self) -> Any:
         if self._value is not None:
             return self._value
-        hit = _PARCELS.get(self.token)
-        if hit is None:
-            with open(self.path, "rb") as fh:
-                hit = pickle.load(fh)
-            while len(_PARCELS) >= _PARCELS_KEPT:
-                _PARCELS.pop(next(iter(_PARCELS)))
-            _PARCELS[self.token] = hit
-        return hit
+        return _PARCELS.get(self.token, self._load)
+
+    def _load(self) -> Any:
+        with open(self.path, "rb") as fh:
+            return pickle.load(fh)
 
     def __getstate__(self) -> dict:
         with self._lock:
@@ -175,10 +188,6 @@ class Parcel:
     def __setstate__(self, state: dict) -> None:
         self.token, self.path, self._value, self._written = state["token"], state["path"], None, True
         self._lock = threading.Lock()
-
-
-_PARCELS: dict[str, Any] = {}  # per process: Parcel.token -> its value (oldest first)
-_PARCELS_KEPT = 10             # one experiment's five parcels, and the next one's
 
 
 def _unwrap(value: Any) -> Any:
