@@ -432,38 +432,11 @@ class _OfferedRows(GoalTable):
         return self._features.copy()
 
 
-@dataclass
-class _ValidationSituation:
-    """One validation situation, prepared once for every grid combination (and method) scored on it:
-    the rows a learner is offered and what scoring a chosen row needs (as :func:`score_choice`)."""
-
-    situation_id: str
-    frame: pd.DataFrame
-    hidden: GoalTable      # outcomes removed (what a learner sees)
-    shown: GoalTable       # outcomes kept (the oracle)
-    cost: np.ndarray
-    status: list[str]
-    min_cost: float
-    worst: float
-    usable: np.ndarray     # per row: not failed, finite cost, collision-free
-
-
-def _prepare_validation(table: GoalTable) -> list[_ValidationSituation]:
-    """The scored situations of a validation split (excluded ones count in no mean)."""
-    out = []
-    for sid, frame in _situations(table):
-        if exclusion_reason(frame) is not None:
-            continue
-        ok = usable_runs(frame)
-        cost = frame["cost"].to_numpy(dtype=float)
-        shown = _OfferedRows(frame, table.feature_columns, table.trajectory, table.extras)
-        hidden = shown.without_outcomes()
-        hidden = _OfferedRows(hidden.frame, hidden.feature_columns, hidden.trajectory, hidden.extras)
-        out.append(_ValidationSituation(
-            sid, frame, hidden, shown, cost, [str(v) for v in frame["status"]],
-            float(cost[ok].min()), float(cost[ok].max()), ok,
-        ))
-    return out
+def _prepare_validation(table: GoalTable) -> list[ScoringSituation]:
+    """The scored situations of a validation split, prepared once for every grid combination (and
+    method) scored on them; excluded ones count in no mean and are left out."""
+    prepared = (ScoringSituation.of(sid, frame) for sid, frame in _situations(table))
+    return [s for s in prepared if s.reason is None]
 
 
 @dataclass
@@ -476,20 +449,20 @@ class _LowCostRows:
     cost: np.ndarray
 
     @classmethod
-    def of(cls, situations: list[_ValidationSituation]) -> _LowCostRows:
-        pooled = np.concatenate([s.cost[s.usable] for s in situations]) if situations else np.array([])
+    def of(cls, situations: list[ScoringSituation], table: GoalTable) -> _LowCostRows:
+        """From the prepared validation situations of ``table`` (its feature columns and extras)."""
+        pooled = np.concatenate([s.costs[s.ok] for s in situations]) if situations else np.array([])
         if not pooled.size:
             return cls(None, pooled)
         cut = float(np.quantile(pooled, LOW_MEDIUM_QUANTILE))
         frames, costs = [], []
         for s in situations:
-            keep = s.usable & (s.cost <= cut)
+            keep = s.ok & (s.costs <= cut)
             if keep.any():
-                frames.append(s.hidden.frame[keep])
-                costs.append(s.cost[keep])
-        first = situations[0].hidden
-        table = GoalTable(pd.concat(frames, ignore_index=True), first.feature_columns, None, first.extras)
-        return cls(table, np.concatenate(costs))
+                frames.append(s.frame[keep])
+                costs.append(s.costs[keep])
+        rows = GoalTable(pd.concat(frames, ignore_index=True), table.feature_columns, None, table.extras)
+        return cls(rows.without_outcomes(), np.concatenate(costs))
 
 
 def _low_cost_fit_error(learner: Any, rows: _LowCostRows) -> tuple[float, int]:

@@ -61,7 +61,6 @@ from harness.evaluation import (
     _prepare_validation,
     _result_row,
     _situations,
-    _ValidationSituation,
     as_method_run,
     goal_count_curve,
     loss_over_min_pct,
@@ -320,7 +319,7 @@ def _test_offered(scoring: Sequence[ScoringSituation], test: GoalTable) -> Offer
     return Offered.of([(s.situation_id, s.frame) for s in scoring if s.reason is None], test)
 
 
-def _validation_loss(choices: Sequence[Choice], situations: Sequence[_ValidationSituation],
+def _validation_loss(choices: Sequence[Choice], situations: Sequence[ScoringSituation],
                      runner: Runner | None) -> tuple[float, int]:
     """Mean loss over min of one combination's validation choices, and their number: a chosen row
     scored from the prepared arrays exactly as :func:`~harness.evaluation.score_choice` would, any
@@ -331,10 +330,10 @@ def _validation_loss(choices: Sequence[Choice], situations: Sequence[_Validation
             losses.append(score_choice(s.situation_id, s.frame, choice, runner)["loss_over_min_pct"])
             continue
         r = int(choice.row)
-        if not 0 <= r < len(s.cost):
-            raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.cost)} rows offered")
-        failed = not s.usable[r]
-        losses.append(loss_over_min_pct(s.worst if failed else float(s.cost[r]), s.min_cost))
+        if not 0 <= r < len(s.costs):
+            raise IndexError(f"{s.situation_id}: choice row {r} is outside the {len(s.costs)} rows offered")
+        failed = not s.ok[r]
+        losses.append(loss_over_min_pct(s.worst if failed else float(s.costs[r]), s.min_cost))
     return (float(np.asarray(losses, dtype=float).mean()) if losses else float("nan")), len(losses)
 
 
@@ -459,7 +458,7 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
 
 
 def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: GoalTable | None, test: GoalTable,
-               prepared: list[_ValidationSituation], scoring: Sequence[ScoringSituation], runner: Runner | None,
+               prepared: list[ScoringSituation], scoring: Sequence[ScoringSituation], runner: Runner | None,
                seed: int, counts: tuple[int, ...], executor: Any) -> None:
     """Wave 1 (the grids' fits and the unsearched methods' final fits), then wave 2 (the searched
     methods' refits), filling in ``plan``; ``wrap`` packs what every task carries."""
@@ -485,7 +484,7 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
                 if clash:
                     raise ValueError(f"parameters {sorted(clash)} are both fixed in the suite and searched on validation")
                 if m.criterion == "low_cost_fit_error" and low_cost is None:
-                    low_cost = wrap(_LowCostRows.of(prepared))
+                    low_cost = wrap(_LowCostRows.of(prepared, validation))
                 wave1 += [FitTask(m.index, k, m.factory, m.run.method, m.run.variant, m.run.params, combo, train_parcel,
                                   offered_validation, seed,
                                   low_cost=low_cost if m.criterion == "low_cost_fit_error" else None)
