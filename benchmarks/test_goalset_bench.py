@@ -7,7 +7,11 @@ item 3; the situations_and_goal_sets stage of ``harness run scenarios/fig9_main.
 - ``test_sample_situation``: drawing one situation (the driver's share of the stage);
 - ``test_interleaved_ratio``: reference and fast path alternated situation by situation, the best
   of three each, so the ratio holds under a varying load (the two benchmarks above run minutes apart);
-- ``test_same_goal_sets``: the fast path's goal sets equal the reference's on these situations.
+- ``test_ik_interleaved``: every IK solve of these goal sets replayed through the reference's plain
+  loop and :func:`harness.world.ik.solve_ik` in turn, nine rounds, CPU time per iteration (best round);
+- ``test_same_goal_sets``: the fast path's goal sets are the reference's on these situations, the
+  configurations bit for bit (``tests.world.test_ik_bits.same_bits``), and every IK solve's q bits
+  and iteration count too.
 
 The summary prints the medians and the ratios. Run with ``python -m pytest
 benchmarks/test_goalset_bench.py -q -p no:cacheprovider``.
@@ -21,12 +25,15 @@ import time
 import numpy as np
 import pytest
 
+import harness.world.goalset as goalset
 from harness.suite import load_suite
 from harness.world.goalset import build_goal_set
+from harness.world.ik import solve_ik
 from harness.world.robot import load_robot
 from harness.world.situations import sample_situation
 from harness.worlds import _ik_seed
 from tests.world import goalset_reference as reference
+from tests.world.test_ik_bits import same_bits
 
 RESULTS: dict[str, float] = {}
 PER_SPLIT = 6
@@ -84,13 +91,56 @@ def test_interleaved_ratio(world):
         RESULTS[f"interleaved_{name}_{clock}_ms"] = 1e3 * float(np.mean(values))
 
 
-def test_same_goal_sets(world):
+@pytest.fixture(scope="module")
+def ik_calls(world, monkeypatch_module):
+    """Every solve_ik call (arguments, result) the fast goal sets of these situations make."""
+    _, _, calls = world
+    recorded = []
+
+    def record(robot, R, p, q0, **kw):
+        res = solve_ik(robot, R, p, q0, **kw)
+        recorded.append(((robot, np.array(R), np.array(p), np.array(q0)), kw, res))
+        return res
+
+    monkeypatch_module.setattr(goalset, "solve_ik", record)
+    for args, kw in calls:
+        goalset.build_goal_set(*args, **kw)
+    monkeypatch_module.undo()
+    return recorded
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+def test_ik_interleaved(ik_calls):
+    best = {"reference": np.inf, "fast": np.inf}
+    for _ in range(9):
+        for name, fn in (("reference", reference.solve_ik), ("fast", solve_ik)):
+            c0 = time.process_time()
+            for args, kw, _ in ik_calls:
+                fn(*args, **kw)
+            best[name] = min(best[name], time.process_time() - c0)
+    iterations = sum(res.iterations for _, _, res in ik_calls)
+    RESULTS["ik_solves"], RESULTS["ik_iterations"] = len(ik_calls), iterations
+    for name, s in best.items():
+        RESULTS[f"ik_{name}_us"] = 1e6 * s / iterations
+
+
+def test_same_goal_sets(world, ik_calls):
     _, _, calls = world
     for args, kw in calls:
         a, b = build_goal_set(*args, **kw), reference.build_goal_set(*args, **kw)
         assert a.dropped == b.dropped
         assert [g.yaw_index for g in a.goals] == [g.yaw_index for g in b.goals]
-        assert all(np.array_equal(g.q, h.q) for g, h in zip(a.goals, b.goals))
+        assert all(same_bits(g.q, h.q) for g, h in zip(a.goals, b.goals))
+        assert np.array_equal(a.free, b.free)
+    for args, kw, res in ik_calls:
+        ref = reference.solve_ik(*args, **kw)
+        assert (res.success, res.iterations) == (ref.success, ref.iterations) and same_bits(res.q, ref.q)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -103,6 +153,10 @@ def _summary():
         print(f"[{stamp}] goal set (16 yaws, fig9_main train+test): reference {r['reference_ms']:.1f} ms, "
               f"fast {r['fast_ms']:.1f} ms median ({r['reference_ms'] / r['fast_ms']:.2f}x)"
               + (f"; sampling a situation {r['sample_ms']:.1f} ms" if "sample_ms" in r else ""))
+    if "ik_fast_us" in r:
+        print(f"[{stamp}] IK, {r['ik_solves']} solves / {r['ik_iterations']} iterations replayed in turn, best of 9 "
+              f"(cpu time): reference {r['ik_reference_us']:.2f} us, fast {r['ik_fast_us']:.2f} us per iteration "
+              f"({r['ik_reference_us'] / r['ik_fast_us']:.2f}x)")
     for clock in ("wall", "cpu"):
         if f"interleaved_fast_{clock}_ms" in r:
             ref, fast = r[f"interleaved_reference_{clock}_ms"], r[f"interleaved_fast_{clock}_ms"]
