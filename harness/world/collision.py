@@ -29,7 +29,7 @@ import numpy as np
 from harness.world import cull
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, in_approach
 from harness.world.meshes import link_hulls
-from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf, primitives_to_arrays
+from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf
 
 _REQ = fcl.CollisionRequest()
 MARGIN_SAFETY = 0.002
@@ -38,11 +38,6 @@ MARGIN_SAFETY = 0.002
 def _convex(vertices: np.ndarray, faces: np.ndarray) -> fcl.Convex:
     flat = np.hstack([np.full((len(faces), 1), 3), faces]).ravel().astype(np.int64)
     return fcl.Convex(np.ascontiguousarray(vertices, dtype=float), len(faces), flat)
-
-
-def _primitive_object(p: Box | Cylinder) -> fcl.CollisionObject:
-    geom = fcl.Box(*p.size) if isinstance(p, Box) else fcl.Cylinder(p.radius, p.height)
-    return fcl.CollisionObject(geom, fcl.Transform(p.rotation, np.asarray(p.position, dtype=float)))
 
 
 def _collide(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
@@ -180,6 +175,94 @@ def robot_geometry(robot) -> RobotGeometry:
     return RobotGeometry(robot)
 
 
+def _read_only(a, dtype=np.float64) -> np.ndarray:
+    """A C-contiguous read-only copy: shared between checkers safely, and one numba type."""
+    out = np.array(a, dtype=dtype, order="C")
+    out.setflags(write=False)
+    return out
+
+
+def _primitive_object(p: Box | Cylinder, rotation: np.ndarray | None = None) -> fcl.CollisionObject:
+    """The fcl object of a scene primitive; ``rotation``: its ``p.rotation`` if already at hand."""
+    geom = fcl.Box(*p.size) if isinstance(p, Box) else fcl.Cylinder(p.radius, p.height)
+    return fcl.CollisionObject(geom, fcl.Transform(p.rotation if rotation is None else np.array(rotation),
+                                                   np.asarray(p.position, dtype=float)))
+
+
+@functools.lru_cache(maxsize=32)
+def _pair_tables(g: RobotGeometry, pairs: tuple | None) -> dict:
+    """A :class:`CollisionChecker`'s robot-side attributes for link ``pairs`` (indices into
+    ``g.links``; ``None``: every pair the robot does not ignore): the self-collision broad phase's
+    sphere pairs, the culling's reach bounds, and the compiled kernels' robot arguments, all
+    read-only."""
+    pairs = tuple(g.self_pairs if pairs is None else pairs)
+    # sphere pairs of each link pair, flattened, for the self-collision broad phase
+    si, sj, owner = [], [], []
+    for n, (a, b) in enumerate(pairs):
+        ia, ib = np.nonzero(g.sphere_link == a)[0], np.nonzero(g.sphere_link == b)[0]
+        si.append(np.repeat(ia, len(ib)))
+        sj.append(np.tile(ib, len(ia)))
+        owner.append(np.full(len(ia) * len(ib), n))
+    cat = lambda x: np.concatenate(x) if x else np.zeros(0, dtype=int)
+    t = {"_pairs": pairs}
+    t["_si"], t["_sj"], t["_owner"] = cat(si), cat(sj), cat(owner)
+    t["_pair_start"] = np.searchsorted(t["_owner"], np.arange(len(pairs)))
+    t["_bound_ij"] = g.sphere_bound[t["_si"]] + g.sphere_bound[t["_sj"]]
+    # joints that move one link of a pair relative to the other: the joints above their common
+    # ancestor move both rigidly and leave their distance alone
+    ch = g.robot.chain
+
+    def ancestors(joint: int) -> set[int]:
+        out = set()
+        while joint >= 0:
+            out.add(joint)
+            joint = int(ch.parent[joint])
+        return out
+
+    anc = [ancestors(int(j)) for j in g._link_joint]
+    t["_pair_joints"] = np.array([[k in (anc[a] ^ anc[b]) for k in range(len(ch.parent))]
+                                  for a, b in pairs], dtype=float).reshape(len(pairs), -1)
+    rho = g.motion_bound
+    t["_sphere_pair_reach"] = t["_pair_joints"][t["_owner"]] * (rho[:, t["_si"]] + rho[:, t["_sj"]]).T
+    t["_pair_index"] = np.array(pairs, dtype=int).reshape(-1, 2)
+    t["_pair_end"] = np.append(t["_pair_start"][1:], len(t["_si"]))
+    # any point of a link's ball is at most ρ(ball centre) + ball radius from each joint's origin
+    ball_reach = g.link_ball_motion + g.link_ball_radius[None, :]
+    t["_ball_pair_reach"] = t["_pair_joints"] * (ball_reach[:, t["_pair_index"][:, 0]]
+                                                 + ball_reach[:, t["_pair_index"][:, 1]]).T
+    for v in t.values():        # shared by every checker of this robot: nobody may write them
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+    # the compiled broad phase's robot arguments (harness.world.cull), one dtype and layout each
+    f, i = _read_only, lambda a: _read_only(a, np.int64)
+    t["_k_pairs"] = (i(t["_pair_index"][:, 0]), i(t["_pair_index"][:, 1]), f(g.link_ball_local),
+                     f(g.link_ball_radius))
+    t["_k_sphere_pairs"] = (i(t["_pair_start"]), i(t["_pair_end"]), i(t["_si"]), i(t["_sj"]), f(t["_bound_ij"]))
+    t["_k_reach"] = (f(t["_ball_pair_reach"]), f(t["_sphere_pair_reach"]), f(t["_pair_joints"]),
+                     f(g.motion_bound + g.sphere_bound[None, :]))
+    t["_k_allowed_links"] = _read_only(g.allowed_links, np.bool_)
+    t["_k_allowed_spheres"] = _read_only(g.allowed_links[g.sphere_link], np.bool_)
+    t["_k_bound"], t["_k_motion"] = f(g.sphere_bound), f(g.motion_bound)
+    return t
+
+
+@functools.lru_cache(maxsize=32)
+def _link_group(g: RobotGeometry, links: tuple[str, ...]) -> tuple:
+    """What :meth:`CollisionChecker.links_colliding_objects` needs of a set of ``links`` (asked
+    for the same few links, the hand and fingers at every grasp pose): their link indices, the
+    owner (position in ``links``) of each of their spheres, the spheres' local centres and grown
+    radii, one sphere mask per link, and whether each may touch the target."""
+    ks = [g.links.index(link) for link in links]
+    sel = [np.nonzero(g.sphere_link == k)[0] for k in ks]
+    owner = np.concatenate([np.full(len(s), i) for i, s in enumerate(sel)])
+    idx = np.concatenate(sel)
+    out = (ks, owner, g.sphere_local[idx], g.sphere_bound[idx], [owner == i for i in range(len(ks))],
+           [bool(g.allowed_links[k]) for k in ks])
+    for a in (out[1], out[2], out[3], *out[4]):
+        a.setflags(write=False)
+    return out
+
+
 class CollisionChecker:
     """Collision and distance queries of ``robot`` in ``scene`` (python-fcl, exact hull geometry).
 
@@ -197,70 +280,36 @@ class CollisionChecker:
         g = self.geometry = robot_geometry(robot)
         self.prims = list(scene.primitives)
         self.names = [p.name for p in self.prims]
-        self.scene_objects = [_primitive_object(p) for p in self.prims]
         self._target = self.names.index("target")
         boxes = [k for k, p in enumerate(self.prims) if isinstance(p, Box)]
         cyls = [k for k, p in enumerate(self.prims) if isinstance(p, Cylinder)]
-        self._box_arrays = primitives_to_arrays([self.prims[k] for k in boxes])
-        self._cyl_arrays = primitives_to_arrays([self.prims[k] for k in cyls])
+        # the scene's own arrays (boxes, then cylinders, each in primitive order: what packing the
+        # boxes and the cylinders apart gives), cached on the scene; their rotations serve the fcl
+        # objects too, so each primitive's quaternion is turned into a matrix once
+        arrays = scene.arrays(include_target=True)
+        self._box_arrays = self._cyl_arrays = arrays
+        rotation = {k: arrays.box_rotation[i] for i, k in enumerate(boxes)}
+        rotation.update({k: arrays.cyl_rotation[i] for i, k in enumerate(cyls)})
+        self.scene_objects = [_primitive_object(p, rotation[k]) for k, p in enumerate(self.prims)]
         self._prim_order = np.array(boxes + cyls)        # row of _prim_distances -> primitive index
         if self_pairs is None:
-            pairs = g.self_pairs
+            pairs = None
         else:
             idx = {l: k for k, l in enumerate(g.links)}
-            pairs = [tuple(sorted((idx[a], idx[b]))) for a, b in self_pairs]
-        self._pairs = list(pairs)
-        # sphere pairs of each link pair, flattened, for the self-collision broad phase
-        si, sj, owner = [], [], []
-        for n, (a, b) in enumerate(self._pairs):
-            ia, ib = np.nonzero(g.sphere_link == a)[0], np.nonzero(g.sphere_link == b)[0]
-            si.append(np.repeat(ia, len(ib)))
-            sj.append(np.tile(ib, len(ia)))
-            owner.append(np.full(len(ia) * len(ib), n))
-        cat = lambda x: np.concatenate(x) if x else np.zeros(0, dtype=int)
-        self._si, self._sj, self._owner = cat(si), cat(sj), cat(owner)
-        self._pair_start = np.searchsorted(self._owner, np.arange(len(self._pairs)))
-        self._bound_ij = g.sphere_bound[self._si] + g.sphere_bound[self._sj]
-        # joints that move one link of a pair relative to the other: the joints above their common
-        # ancestor move both rigidly and leave their distance alone
-        ch = robot.chain
-
-        def ancestors(joint: int) -> set[int]:
-            out = set()
-            while joint >= 0:
-                out.add(joint)
-                joint = int(ch.parent[joint])
-            return out
-
-        anc = [ancestors(int(j)) for j in g._link_joint]
-        self._pair_joints = np.array([[k in (anc[a] ^ anc[b]) for k in range(len(ch.parent))]
-                                      for a, b in self._pairs], dtype=float).reshape(len(self._pairs), -1)
-        rho = g.motion_bound
-        self._sphere_pair_reach = self._pair_joints[self._owner] * (rho[:, self._si] + rho[:, self._sj]).T
-        self._pair_index = np.array(self._pairs, dtype=int).reshape(-1, 2)
-        self._pair_end = np.append(self._pair_start[1:], len(self._si))
-        # any point of a link's ball is at most ρ(ball centre) + ball radius from each joint's origin
-        ball_reach = g.link_ball_motion + g.link_ball_radius[None, :]
-        self._ball_pair_reach = self._pair_joints * (ball_reach[:, self._pair_index[:, 0]]
-                                                     + ball_reach[:, self._pair_index[:, 1]]).T
-        # the compiled broad phase's arguments (harness.world.cull), one dtype and layout each
-        f = lambda a: np.ascontiguousarray(a, dtype=np.float64)
-        i = lambda a: np.ascontiguousarray(a, dtype=np.int64)
+            pairs = tuple(tuple(sorted((idx[a], idx[b]))) for a, b in self_pairs)
+        # what depends on the robot and the checked link pairs alone (most of a checker's
+        # arrays), built once and shared: a checker is built per scene, per goal set and per
+        # drawn situation
+        self.__dict__.update(_pair_tables(g, pairs))
+        # the compiled broad phase's scene arguments (harness.world.cull), read-only like every
+        # array the kernels get here and like the obstacle kernel's (chomp_kernel.kernel_arguments):
+        # one numba type, so the SDF helpers of harness.world.kernels compile once for both
         a, b = self._box_arrays, self._cyl_arrays
-        self._k_scene = (f(a.box_rotation), f(a.box_position), f(a.box_half),
-                         f(np.linalg.norm(a.box_half, axis=1)), f(b.cyl_rotation), f(b.cyl_position),
-                         f(b.cyl_radius), f(b.cyl_half_height), f(np.hypot(b.cyl_radius, b.cyl_half_height)))
-        self._k_prim_of = i(self._prim_order)
+        self._k_scene = tuple(map(_read_only, (
+            a.box_rotation, a.box_position, a.box_half, np.linalg.norm(a.box_half, axis=1), b.cyl_rotation,
+            b.cyl_position, b.cyl_radius, b.cyl_half_height, np.hypot(b.cyl_radius, b.cyl_half_height))))
+        self._k_prim_of = _read_only(self._prim_order, np.int64)
         self._k_target_row = int(np.nonzero(self._prim_order == self._target)[0][0])
-        self._k_pairs = (i(self._pair_index[:, 0]), i(self._pair_index[:, 1]), f(g.link_ball_local),
-                         f(g.link_ball_radius))
-        self._k_sphere_pairs = (i(self._pair_start), i(self._pair_end), i(self._si), i(self._sj),
-                                f(self._bound_ij))
-        self._k_reach = (f(self._ball_pair_reach), f(self._sphere_pair_reach), f(self._pair_joints),
-                         f(g.motion_bound + g.sphere_bound[None, :]))
-        self._k_allowed_links = np.ascontiguousarray(g.allowed_links, dtype=np.bool_)
-        self._k_allowed_spheres = np.ascontiguousarray(g.allowed_links[g.sphere_link], dtype=np.bool_)
-        self._k_bound, self._k_motion = f(g.sphere_bound), f(g.motion_bound)
 
     # --------------------------------------------------------------------- broad phase
     def _prim_distances(self, points: np.ndarray) -> np.ndarray:
@@ -358,18 +407,15 @@ class CollisionChecker:
         the hand at a grasp pose before any IK is solved (the allowed links' contact with the
         target left out if ``allow_target_contact``)."""
         g = self.geometry
-        ks = [g.links.index(link) for link in link_poses]
+        ks, owner, local, bound, masks, allowed = _link_group(g, tuple(link_poses))
         R = np.array([np.asarray(v[0], dtype=float) for v in link_poses.values()])
         P = np.array([np.asarray(v[1], dtype=float) for v in link_poses.values()])
-        sel = [np.nonzero(g.sphere_link == k)[0] for k in ks]
-        owner = np.concatenate([np.full(len(s), i) for i, s in enumerate(sel)])
-        idx = np.concatenate(sel)
-        pts = np.einsum("sij,sj->si", R[owner], g.sphere_local[idx]) + P[owner]
-        near = self._prim_distances(pts) - g.sphere_bound[idx] <= 0.0          # (prims, spheres)
+        pts = np.einsum("sij,sj->si", R[owner], local) + P[owner]
+        near = self._prim_distances(pts) - bound <= 0.0          # (prims, spheres)
         hits: set[int] = set()
         for i, k in enumerate(ks):
-            cand = [j for j in np.nonzero(near[:, owner == i].any(axis=1))[0] if j not in hits
-                    and not (allow_target_contact and j == self._target and g.allowed_links[k])]
+            cand = [j for j in np.nonzero(near[:, masks[i]].any(axis=1))[0] if j not in hits
+                    and not (allow_target_contact and j == self._target and allowed[i])]
             if not cand:
                 continue
             g.objects[k].setTransform(fcl.Transform(R[i], P[i]))

@@ -176,7 +176,11 @@ class _GraspGeometry:
     def link_poses(self, R: np.ndarray, p: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, p
-        return {link: ((T @ M)[:3, :3], (T @ M)[:3, 3]) for link, M in self.rigid.items()}
+        out = {}
+        for link, M in self.rigid.items():
+            TM = T @ M                       # once per link (the same product the pose is cut from)
+            out[link] = (TM[:3, :3], TM[:3, 3])
+        return out
 
     def within_reach(self, R: np.ndarray, p: np.ndarray) -> bool:
         origin = R @ self.joint_in_grasp[:3, 3] + p
