@@ -19,7 +19,10 @@ LOCAL = pin.ReferenceFrame.LOCAL
 # situation batch, where each global and attribute lookup is a measurable part of an iteration
 _joint_jacobians, _frame_placement, _frame_jacobian = pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian
 _log6, _jlog6 = pin.log6, pin.Jlog6
-_matmul, _add, _absolute, _maximum, _minimum = np.matmul, np.add, np.absolute, np.maximum, np.minimum
+# np.dot rather than the matmul gufunc for the three small products: the same BLAS calls (gemm, syrk
+# for X Xᵀ, gemv; bit-identical on every iteration of the fig9_main goal sets and on 10^5 random
+# inputs) without the ufunc machinery's setup, which costs more than the 6x7 products themselves
+_dot, _add, _absolute, _maximum, _minimum = np.dot, np.add, np.absolute, np.maximum, np.minimum
 _largest = np.maximum.reduce
 try:  # np.clip's ufunc without its Python wrapper: min(max(x, lo), hi) elementwise, NaN kept, the
     # same values as np.minimum(np.maximum(x, lo), hi) in one call instead of two
@@ -85,10 +88,10 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
             break
         # Jn = -d err / d q (the sign convention of pinocchio's inverse-geometry example);
         # dq = -J^T (J J^T + λI)^-1 e with J = -Jn, every product the same as with J itself
-        _matmul(_jlog6(fMd.inverse()), _frame_jacobian(model, data, fid, LOCAL), out=Jn)
-        _matmul(Jn, JnT, out=A)                     # numpy's syrk path for X Xᵀ, as Jn @ Jn.T
+        _dot(_jlog6(fMd.inverse()), _frame_jacobian(model, data, fid, LOCAL), out=Jn)
+        _dot(Jn, JnT, out=A)                        # numpy's syrk path for X Xᵀ, as Jn @ Jn.T
         A += damped                                 # + λI
-        _matmul(JnT, _solve(A, err), out=dq)
+        _dot(JnT, _solve(A, err), out=dq)
         # np.abs(dq).max() without ndarray.max's Python wrapper (the same reduction)
         step = _largest(_absolute(dq, out=size))
         if step > max_step:
