@@ -67,9 +67,13 @@ def link_frames(Q, parent, placement, axis, link_joint, link_place, sphere_link,
                               + Rl[t, l, i, 2] * sphere_local[s, 2] + Pl[t, l, i])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _ball_gap(x0, x1, x2, c, b, radius):
-    """|x - c[b]| - radius[b]: a lower bound on the distance of x from anything in that ball."""
+    """|x - c[b]| - radius[b]: a lower bound on the distance of x from anything in that ball.
+
+    Pasted into its callers (``inline="always"``): they call it on the read-only scene arrays and
+    on the link balls they compute themselves (writable), which would otherwise be two compiled
+    specialisations of a four-line function."""
     d0 = x0 - c[b, 0]
     d1 = x1 - c[b, 1]
     d2 = x2 - c[b, 2]

@@ -100,13 +100,19 @@ def sphere_distances(chain, arrays, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     centres = np.empty((N, S, 3))
     sdf = np.empty((N, S))
     f = np.ascontiguousarray
+
+    def r(a, shape):
+        # the scene read-only, as the obstacle kernel and the collision check pass it: one numba
+        # type, so the SDF helpers of harness.world.kernels compile once for all three callers
+        out = np.array(a, dtype=float, order="C").reshape(shape)
+        out.setflags(write=False)
+        return out
+
     _kernel(q, f(chain.parent, dtype=np.int64), f(chain.placement, dtype=float), f(chain.axis, dtype=float),
             f(chain.sphere_joint, dtype=np.int64), f(chain.sphere_offset, dtype=float),
-            f(arrays.box_rotation, dtype=float).reshape(-1, 3, 3),
-            f(arrays.box_position, dtype=float).reshape(-1, 3), f(arrays.box_half, dtype=float).reshape(-1, 3),
-            f(arrays.cyl_rotation, dtype=float).reshape(-1, 3, 3),
-            f(arrays.cyl_position, dtype=float).reshape(-1, 3),
-            f(arrays.cyl_radius, dtype=float).ravel(), f(arrays.cyl_half_height, dtype=float).ravel(),
+            r(arrays.box_rotation, (-1, 3, 3)), r(arrays.box_position, (-1, 3)), r(arrays.box_half, (-1, 3)),
+            r(arrays.cyl_rotation, (-1, 3, 3)), r(arrays.cyl_position, (-1, 3)),
+            r(arrays.cyl_radius, -1), r(arrays.cyl_half_height, -1),
             centres, sdf)
     return centres, sdf
 
