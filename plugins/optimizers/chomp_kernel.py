@@ -11,13 +11,17 @@ ReferenceObstacleCost` returns (tested to 1e-8 relative), only about two orders 
 
 Why it is fast:
 
-- no Python per waypoint or sphere, and the (T, S, 3) buffers are reused between calls;
+- no Python per waypoint or sphere, and the big buffers are reused between calls;
+- the kinematics (:func:`chain_poses`), the group and sphere centres, and the sweep from the tip
+  to the base run joint by joint with the waypoints innermost, loops LLVM vectorises; each value
+  is computed with the operations and in the order of the per-waypoint helpers, so the bits are
+  those of :func:`~harness.world.kernels.forward_kinematics` and
+  :func:`~harness.world.kernels.sphere_center` (tested, ``tests/optimizers/test_kernel_bits.py``);
 - culling that never changes the result: a primitive is skipped for a sphere when it provably lies
   farther than ``eps`` from it (the SDF at the centre of the sphere's link group minus the sphere's
-  offset from that centre, that SDF itself bounded between waypoints by how far the centre moved,
-  and the primitive's bounding sphere); a skipped primitive has zero potential, and the minimum over
-  the others is the scene's minimum whenever the minimum matters (c > 0). Spheres out of reach of
-  everything get their centre only if a neighbouring waypoint's arc length needs it;
+  offset from that centre, and the primitive's bounding sphere); a skipped primitive has zero
+  potential, and the minimum over the others is the scene's minimum whenever the minimum matters
+  (c > 0);
 - distances only while looking for a sphere's closest primitive; the gradient of the one that
   wins (and of the target) is evaluated once, and only where its potential is non-zero (about
   half of the SDFs evaluated are beyond ``eps``);
@@ -44,24 +48,20 @@ from numba import njit
 
 from harness.world import kernels as _kernels
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
-from harness.world.kernels import (
-    box_distance,
-    box_sdf,
-    cache_depends_on,
-    cylinder_sdf,
-    forward_kinematics,
-    sphere_center,
-)
+from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf
 
 
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
-    """Scratch arrays of :func:`obstacle_cost_and_gradient` for T waypoints, n joints, S spheres.
+    """Scratch arrays of :func:`obstacle_cost_and_gradient` for T waypoints, n joints, S spheres:
+    sphere centres X (S, 3, T), costs C (T, S), cost gradients G (T, S, 3), arc-length weights
+    W (T, S), unit tangents U (T, S, 3), joint origins O and axes Z (n, 3, T).
 
     Allocated once per (T, n, S) and reused: fresh ~300 kB buffers on every call cost more than
-    the kinematics (large allocations come back from the OS as new pages).
+    the kinematics (large allocations come back from the OS as new pages). X, O and Z keep the
+    waypoints innermost, so the kinematics run over all waypoints of a joint in one vector loop.
     """
-    return (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
-            np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
+    return (np.empty((S, 3, T)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
+            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")  # tiny: costs no compile time inlined
@@ -72,6 +72,80 @@ def _potential(d, eps):
     if d <= eps:
         return (d - eps) * (d - eps) / (2.0 * eps), (d - eps) / eps
     return 0.0, 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def chain_poses(xi, parent, placement, axis, R, O, Z):
+    """:func:`harness.world.kernels.forward_kinematics` at every waypoint of ``xi`` (T, n) at once.
+
+    Writes the world rotation ``R`` (n, 3, 3, T), origin ``O`` (n, 3, T) and axis ``Z`` (n, 3, T)
+    of every joint, waypoints innermost. Each entry is computed with the very operations, in the
+    very order, of :func:`~harness.world.kernels.forward_kinematics` (the same bits, tested), but
+    a joint's product runs over all waypoints in one loop that LLVM vectorises (IEEE addition and
+    multiplication give the same bits in a vector lane as in a scalar register; no contraction
+    into FMA without fastmath), where the per-waypoint chain walk could not.
+    """
+    T, n = xi.shape
+    cos_q = np.empty((n, T))
+    sin_q = np.empty((n, T))
+    for k in range(n):
+        # waypoints innermost: LLVM fuses each cos/sin pair into one sincos call
+        for t in range(T):
+            cos_q[k, t] = np.cos(xi[t, k])
+            sin_q[k, t] = np.sin(xi[t, k])
+    for k in range(n):
+        j = parent[k]
+        # M = R_parent @ placement rotation (kept in R[k] until the joint rotation is applied),
+        # o = R_parent @ placement translation + o_parent
+        for i in range(3):
+            if j < 0:
+                for m in range(3):
+                    v = placement[k, i, m]
+                    for t in range(T):
+                        R[k, i, m, t] = v
+                v = placement[k, i, 3]
+                for t in range(T):
+                    O[k, i, t] = v
+            else:
+                for m in range(3):
+                    p0, p1, p2 = placement[k, 0, m], placement[k, 1, m], placement[k, 2, m]
+                    for t in range(T):
+                        R[k, i, m, t] = R[j, i, 0, t] * p0 + R[j, i, 1, t] * p1 + R[j, i, 2, t] * p2
+                p0, p1, p2 = placement[k, 0, 3], placement[k, 1, 3], placement[k, 2, 3]
+                for t in range(T):
+                    O[k, i, t] = R[j, i, 0, t] * p0 + R[j, i, 1, t] * p1 + R[j, i, 2, t] * p2 + O[j, i, t]
+        a0, a1, a2 = axis[k, 0], axis[k, 1], axis[k, 2]
+        if a0 == 0.0 and a1 == 0.0:
+            # the usual case (URDF revolute joints about their z axis): R = M Rz(±q), z = ±M e_z
+            for i in range(3):
+                for t in range(T):
+                    ct = cos_q[k, t]
+                    st = sin_q[k, t] * a2
+                    m0, m1 = R[k, i, 0, t], R[k, i, 1, t]
+                    R[k, i, 0, t] = m0 * ct + m1 * st
+                    R[k, i, 1, t] = m1 * ct - m0 * st
+                    Z[k, i, t] = R[k, i, 2, t] * a2
+            continue
+        for t in range(T):
+            ct = cos_q[k, t]
+            st = sin_q[k, t]
+            vt = 1.0 - ct
+            # Rodrigues: rotation by q about the joint axis, in the joint frame
+            r00 = ct + a0 * a0 * vt
+            r01 = a0 * a1 * vt - a2 * st
+            r02 = a0 * a2 * vt + a1 * st
+            r10 = a1 * a0 * vt + a2 * st
+            r11 = ct + a1 * a1 * vt
+            r12 = a1 * a2 * vt - a0 * st
+            r20 = a2 * a0 * vt - a1 * st
+            r21 = a2 * a1 * vt + a0 * st
+            r22 = ct + a2 * a2 * vt
+            for i in range(3):
+                m0, m1, m2 = R[k, i, 0, t], R[k, i, 1, t], R[k, i, 2, t]
+                R[k, i, 0, t] = m0 * r00 + m1 * r10 + m2 * r20
+                R[k, i, 1, t] = m0 * r01 + m1 * r11 + m2 * r21
+                R[k, i, 2, t] = m0 * r02 + m1 * r12 + m2 * r22
+                Z[k, i, t] = m0 * a0 + m1 * a1 + m2 * a2
 
 
 @njit(cache=True, error_model="numpy")
@@ -101,79 +175,66 @@ def obstacle_cost_and_gradient(
     S = sphere_radius.shape[0]
     nb = box_half.shape[0]
     nc = cyl_r.shape[0]
-    Rw_all = np.empty((T, n, 3, 3))  # kept per waypoint: centres of far spheres are computed late
-    box_near = np.empty((n, nb))
-    cyl_near = np.empty((n, nc))
-    group_closest = np.empty(n)
-    prev_center = np.empty((n, 3))
-    box_bound_lo = np.full((n, nb), -np.inf)   # lower bounds on sdf(group centre), see below
-    cyl_bound_lo = np.full((n, nc), -np.inf)
+    # ---- kinematics of every waypoint, then every group centre and sphere centre, each over all
+    # waypoints in one vector loop (the same operations and order as sphere_center)
+    Rw = np.empty((n, 3, 3, T))
+    chain_poses(xi, parent, placement, axis, Rw, Ow, Zw)
+    centre = np.empty((n, 3, T))
+    for k in range(n):
+        g0, g1, g2 = group_center[k, 0], group_center[k, 1], group_center[k, 2]
+        for i in range(3):
+            for t in range(T):
+                centre[k, i, t] = Rw[k, i, 0, t] * g0 + Rw[k, i, 1, t] * g1 + Rw[k, i, 2, t] * g2 + Ow[k, i, t]
+    for s in range(S):
+        j = sphere_joint[s]
+        if j < 0:
+            # fixed to the base: it never moves, so its arc-length weight and cost are zero
+            continue
+        f0, f1, f2 = sphere_offset[s, 0], sphere_offset[s, 1], sphere_offset[s, 2]
+        for i in range(3):
+            for t in range(T):
+                X[s, i, t] = Rw[j, i, 0, t] * f0 + Rw[j, i, 1, t] * f1 + Rw[j, i, 2, t] * f2 + Ow[j, i, t]
+    # ---- distance of each primitive from joint k's sphere group at every waypoint: the SDF at the
+    # group's centre (the SDF is 1-Lipschitz, so a sphere ρ from the centre is at least
+    # sdf(centre) - ρ from the primitive); inf = the whole group is out of reach
+    near = np.empty((n, nb + nc, T))
+    group_closest = np.empty((n, T))
+    for k in range(n):
+        reach = group_radius[k] + eps
+        for b in range(nb):
+            for t in range(T):
+                dg = box_distance(box_R, box_p, box_half, b, centre[k, 0, t], centre[k, 1, t], centre[k, 2, t])
+                near[k, b, t] = dg if dg <= reach else np.inf
+        for b in range(nc):
+            for t in range(T):
+                dg = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, centre[k, 0, t], centre[k, 1, t], centre[k, 2, t])[0]
+                near[k, nb + b, t] = dg if dg <= reach else np.inf
+        for t in range(T):
+            closest = np.inf
+            for b in range(nb + nc):
+                closest = min(closest, near[k, b, t])
+            group_closest[k, t] = closest
     # waypoints where sphere s costs something lie in [first[s], last[s]] (empty: first > last)
     first = np.full(S, T, dtype=np.int64)
     last = np.full(S, -1, dtype=np.int64)
-    # ---- kinematics, distances and potentials
+    # the (t, s) with c > 0 in the order f sums them (waypoints, then spheres), as t * S + s
+    costly = np.empty(T * S, dtype=np.int64)
+    n_costly = 0
+    # ---- distances and potentials
     for t in range(T):
-        Rw = Rw_all[t]
-        forward_kinematics(xi[t], parent, placement, axis, Rw, Ow, Zw, t)
-        # distance of each primitive from joint k's sphere group: the SDF at the group's centre (the
-        # SDF is 1-Lipschitz, so a sphere ρ from the centre is at least sdf(centre) - ρ from the
-        # primitive); inf = the whole group is out of reach. Between waypoints the centre moves by
-        # `step`, so the last exact value minus the distance moved since is a lower bound, and the
-        # SDF is only evaluated again once that bound comes within reach.
-        for k in range(n):
-            gc0 = Rw[k, 0, 0] * group_center[k, 0] + Rw[k, 0, 1] * group_center[k, 1] + Rw[k, 0, 2] * group_center[k, 2] + Ow[t, k, 0]
-            gc1 = Rw[k, 1, 0] * group_center[k, 0] + Rw[k, 1, 1] * group_center[k, 1] + Rw[k, 1, 2] * group_center[k, 2] + Ow[t, k, 1]
-            gc2 = Rw[k, 2, 0] * group_center[k, 0] + Rw[k, 2, 1] * group_center[k, 1] + Rw[k, 2, 2] * group_center[k, 2] + Ow[t, k, 2]
-            step = 0.0
-            if t > 0:
-                e0 = gc0 - prev_center[k, 0]
-                e1 = gc1 - prev_center[k, 1]
-                e2 = gc2 - prev_center[k, 2]
-                step = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            prev_center[k, 0] = gc0
-            prev_center[k, 1] = gc1
-            prev_center[k, 2] = gc2
-            reach = group_radius[k] + eps
-            for b in range(nb):
-                box_bound_lo[k, b] -= step
-                box_near[k, b] = np.inf
-                if box_bound_lo[k, b] <= reach:
-                    dg = box_distance(box_R, box_p, box_half, b, gc0, gc1, gc2)
-                    box_bound_lo[k, b] = dg
-                    if dg <= reach:
-                        box_near[k, b] = dg
-            for b in range(nc):
-                cyl_bound_lo[k, b] -= step
-                cyl_near[k, b] = np.inf
-                if cyl_bound_lo[k, b] <= reach:
-                    dg = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, gc0, gc1, gc2)[0]
-                    cyl_bound_lo[k, b] = dg
-                    if dg <= reach:
-                        cyl_near[k, b] = dg
-        for k in range(n):
-            closest = np.inf
-            for b in range(nb):
-                closest = min(closest, box_near[k, b])
-            for b in range(nc):
-                closest = min(closest, cyl_near[k, b])
-            group_closest[k] = closest
         for s in range(S):
             # G[t, s] is only read where C[t, s] > 0, so it is not cleared
             C[t, s] = 0.0
             j = sphere_joint[s]
             if j < 0:
-                # fixed to the base: it never moves, so its arc-length weight and cost are zero
                 continue
-            # sdf(group centre) - ρ_s - r_s > eps: out of reach of every primitive; its centre is
-            # computed later, and only if a neighbouring waypoint needs it (NaN marks "not yet")
+            # sdf(group centre) - ρ_s - r_s > eps: out of reach of every primitive
             horizon = eps + sphere_reach[s]
-            if group_closest[j] > horizon:
-                X[t, s, 0] = np.nan
+            if group_closest[j, t] > horizon:
                 continue
-            p0, p1, p2 = sphere_center(Rw, Ow, t, j, sphere_offset, s)
-            X[t, s, 0] = p0
-            X[t, s, 1] = p1
-            X[t, s, 2] = p2
+            p0 = X[s, 0, t]
+            p1 = X[s, 1, t]
+            p2 = X[s, 2, t]
             reach = sphere_radius[s] + eps
             # distances only while searching; the gradient of the primitive that wins (and of the
             # target) is computed once, and only where its potential is non-zero
@@ -181,7 +242,7 @@ def obstacle_cost_and_gradient(
             best_b = -1          # 0..nb-1: a box, nb..: a cylinder
             dtar = np.inf
             for b in range(nb):
-                if box_near[j, b] > horizon:
+                if near[j, b, t] > horizon:
                     continue
                 # and the primitive's bounding sphere, tighter than the group bound for small ones
                 dx = p0 - box_p[b, 0]
@@ -194,7 +255,7 @@ def obstacle_cost_and_gradient(
                 if d < best:
                     best, best_b = d, b
             for b in range(nc):
-                if cyl_near[j, b] > horizon:
+                if near[j, nb + b, t] > horizon:
                     continue
                 dx = p0 - cyl_p[b, 0]
                 dy = p1 - cyl_p[b, 1]
@@ -226,6 +287,8 @@ def obstacle_cost_and_gradient(
             if c_scene == 0.0 and c_tar == 0.0:
                 continue
             C[t, s] = c_scene + c_tar
+            costly[n_costly] = t * S + s
+            n_costly += 1
             first[s] = min(first[s], t)
             last[s] = t
             G[t, s, 0] = dc * gb0 + dct * gt0
@@ -236,16 +299,12 @@ def obstacle_cost_and_gradient(
     for s in range(S):
         if first[s] > last[s]:
             continue
-        j = sphere_joint[s]
-        for t in range(max(first[s] - 3, 0), min(last[s] + 4, T)):
-            if np.isnan(X[t, s, 0]):
-                X[t, s, 0], X[t, s, 1], X[t, s, 2] = sphere_center(Rw_all[t], Ow, t, j, sphere_offset, s)
         for t in range(max(first[s] - 2, 0), min(last[s] + 3, T)):
             a = max(t - 1, 0)
             b = min(t + 1, T - 1)
-            e0 = X[b, s, 0] - X[a, s, 0]
-            e1 = X[b, s, 1] - X[a, s, 1]
-            e2 = X[b, s, 2] - X[a, s, 2]
+            e0 = X[s, 0, b] - X[s, 0, a]
+            e1 = X[s, 1, b] - X[s, 1, a]
+            e2 = X[s, 2, b] - X[s, 2, a]
             length = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             W[t, s] = 0.5 * length
             if length > TANGENT_EPS:
@@ -257,28 +316,27 @@ def obstacle_cost_and_gradient(
                 U[t, s, 0] = 0.0
                 U[t, s, 1] = 0.0
                 U[t, s, 2] = 0.0
-    # ---- cost, workspace forces and their projection onto the joints
+    # ---- cost: Σ c w over the (t, s) with c > 0, waypoint by waypoint (the terms with c = 0 add
+    # +0.0 to a sum that is ≥ +0.0, which changes no bit)
     f = 0.0
+    for a_idx in range(n_costly):
+        ts = costly[a_idx]
+        t = ts // S
+        s = ts - t * S
+        f += C[t, s] * W[t, s]
+    # ---- workspace forces and their projection onto the joints, sphere by sphere into per-waypoint
+    # sums Mj (Σ x × F below joint k) and Pj (Σ F below joint k): each (joint, waypoint) sum still
+    # receives its spheres in ascending order, as a waypoint-by-waypoint loop adds them, so the
+    # bits are the same; the sweep from the tip to the base then runs over all waypoints at once
+    Mj = np.zeros((n, 3, T))
+    Pj = np.zeros((n, 3, T))
+    pushed = np.zeros(T, dtype=np.bool_)   # waypoints where some force reaches the joints
     F = np.empty(3)
-    Mj = np.empty((n, 3))   # Σ x × F below joint k
-    Pj = np.empty((n, 3))   # Σ F below joint k
-    n_active = 0
-    active_spheres = np.empty(S, dtype=np.int64)
     for s in range(S):
-        if first[s] <= last[s]:
-            active_spheres[n_active] = s
-            n_active += 1
-    for t in range(T):
-        for k in range(n):
-            grad[t, k] = 0.0
-            for i in range(3):
-                Mj[k, i] = 0.0
-                Pj[k, i] = 0.0
-        active = False
-        for a_idx in range(n_active):
-            s = active_spheres[a_idx]
-            if t < first[s] - 1 or t > last[s] + 1:
-                continue
+        if first[s] > last[s]:
+            continue
+        j = sphere_joint[s]
+        for t in range(max(first[s] - 1, 0), min(last[s] + 2, T)):
             c = C[t, s]
             # w ∇c, zero where c is (d > eps); G is stale there
             wg0 = wg1 = wg2 = 0.0
@@ -286,7 +344,6 @@ def obstacle_cost_and_gradient(
                 wg0 = W[t, s] * G[t, s, 0]
                 wg1 = W[t, s] * G[t, s, 1]
                 wg2 = W[t, s] * G[t, s, 2]
-            f += c * W[t, s]
             if t == 0:
                 # s = 0 and s = 1 both have a(s) = 0
                 c1 = C[1, s]
@@ -315,27 +372,28 @@ def obstacle_cost_and_gradient(
                     ubar = 0.5 * (U[t + 1, s, i] + U[t - 1, s, i])
                     wkappa = 0.5 * (U[t + 1, s, i] - U[t - 1, s, i])
                     F[i] = wg[i] - dcost * ubar - cbar * wkappa
-            j = sphere_joint[s]
-            active = True
-            x0, x1, x2 = X[t, s, 0], X[t, s, 1], X[t, s, 2]
-            Mj[j, 0] += x1 * F[2] - x2 * F[1]
-            Mj[j, 1] += x2 * F[0] - x0 * F[2]
-            Mj[j, 2] += x0 * F[1] - x1 * F[0]
+            pushed[t] = True
+            x0, x1, x2 = X[s, 0, t], X[s, 1, t], X[s, 2, t]
+            Mj[j, 0, t] += x1 * F[2] - x2 * F[1]
+            Mj[j, 1, t] += x2 * F[0] - x0 * F[2]
+            Mj[j, 2, t] += x0 * F[1] - x1 * F[0]
             for i in range(3):
-                Pj[j, i] += F[i]
-        if not active:
-            continue
-        for k in range(n - 1, -1, -1):
-            o0, o1, o2 = Ow[t, k, 0], Ow[t, k, 1], Ow[t, k, 2]
-            m0 = Mj[k, 0] - (o1 * Pj[k, 2] - o2 * Pj[k, 1])
-            m1 = Mj[k, 1] - (o2 * Pj[k, 0] - o0 * Pj[k, 2])
-            m2 = Mj[k, 2] - (o0 * Pj[k, 1] - o1 * Pj[k, 0])
-            grad[t, k] = Zw[t, k, 0] * m0 + Zw[t, k, 1] * m1 + Zw[t, k, 2] * m2
-            pk = parent[k]
-            if pk >= 0:
-                for i in range(3):
-                    Mj[pk, i] += Mj[k, i]
-                    Pj[pk, i] += Pj[k, i]
+                Pj[j, i, t] += F[i]
+    for k in range(n - 1, -1, -1):
+        for t in range(T):
+            o0, o1, o2 = Ow[k, 0, t], Ow[k, 1, t], Ow[k, 2, t]
+            m0 = Mj[k, 0, t] - (o1 * Pj[k, 2, t] - o2 * Pj[k, 1, t])
+            m1 = Mj[k, 1, t] - (o2 * Pj[k, 0, t] - o0 * Pj[k, 2, t])
+            m2 = Mj[k, 2, t] - (o0 * Pj[k, 1, t] - o1 * Pj[k, 0, t])
+            g = Zw[k, 0, t] * m0 + Zw[k, 1, t] * m1 + Zw[k, 2, t] * m2
+            # where nothing pushes, the gradient is +0.0 (the sweep of zeros could give -0.0)
+            grad[t, k] = g if pushed[t] else 0.0
+        pk = parent[k]
+        if pk >= 0:
+            for i in range(3):
+                for t in range(T):
+                    Mj[pk, i, t] += Mj[k, i, t]
+                    Pj[pk, i, t] += Pj[k, i, t]
     return f
 
 

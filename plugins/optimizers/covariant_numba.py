@@ -286,8 +286,9 @@ def scratch(xi, kernel, free_goal):
     T, n = xi.shape
     S = kernel[5].shape[0]
     N = T - 1 if free_goal else T - 2
-    work = (np.empty((T, S, 3)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
-            np.empty((T, S, 3)), np.empty((T, n, 3)), np.empty((T, n, 3)))
+    # chomp_kernel.workspace's shapes (X, O, Z with the waypoints innermost)
+    work = (np.empty((S, 3, T)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
+            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)))
     return work, np.empty((T, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty(5), np.empty((5, n))
 
 
