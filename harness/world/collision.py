@@ -401,24 +401,44 @@ class CollisionChecker:
                 return int(t)
         return -1
 
+    def links_candidates(self, placements: list[dict[str, tuple[np.ndarray, np.ndarray]]]) -> list[np.ndarray]:
+        """The broad phase of :meth:`links_colliding_objects` for many ``placements`` at once (each
+        a dict link -> world (R, p), all of the same links in the same order): per placement, a
+        (prims, links) bool array, which scene primitives each link's grown spheres reach.
+
+        One SDF evaluation for all of them (a goal set asks for the hand at every yaw and both
+        orientations), row by row the same arithmetic as one placement at a time."""
+        if not placements:
+            return []
+        ks, owner, local, bound, _, _ = _link_group(self.geometry, tuple(placements[0]))
+        M, S = len(placements), len(owner)
+        R = np.array([[np.asarray(v[0], dtype=float) for v in lp.values()] for lp in placements])   # (M, L, 3, 3)
+        P = np.array([[np.asarray(v[1], dtype=float) for v in lp.values()] for lp in placements])   # (M, L, 3)
+        pts = (np.einsum("sij,sj->si", R[:, owner].reshape(M * S, 3, 3), np.tile(local, (M, 1)))
+               + P[:, owner].reshape(M * S, 3))
+        near = (self._prim_distances(pts) - np.tile(bound, M) <= 0.0).reshape(len(self.prims), M, S)
+        # any sphere of each link (the spheres come grouped by link, in link order)
+        starts = np.searchsorted(owner, np.arange(len(ks)))
+        per_link = np.logical_or.reduceat(near, starts, axis=2)                      # (prims, M, links)
+        return [per_link[:, m] for m in range(M)]
+
     def links_colliding_objects(self, link_poses: dict[str, tuple[np.ndarray, np.ndarray]],
-                                allow_target_contact: bool = False) -> list[str]:
+                                allow_target_contact: bool = False, candidates: np.ndarray | None = None) -> list[str]:
         """Scene primitives touched by some of the links placed at given world poses (R, p), e.g.
         the hand at a grasp pose before any IK is solved (the allowed links' contact with the
-        target left out if ``allow_target_contact``)."""
+        target left out if ``allow_target_contact``). ``candidates``: this placement's
+        :meth:`links_candidates`, if already computed."""
         g = self.geometry
-        ks, owner, local, bound, masks, allowed = _link_group(g, tuple(link_poses))
-        R = np.array([np.asarray(v[0], dtype=float) for v in link_poses.values()])
-        P = np.array([np.asarray(v[1], dtype=float) for v in link_poses.values()])
-        pts = np.einsum("sij,sj->si", R[owner], local) + P[owner]
-        near = self._prim_distances(pts) - bound <= 0.0          # (prims, spheres)
+        ks, _, _, _, _, allowed = _link_group(g, tuple(link_poses))
+        if candidates is None:
+            candidates = self.links_candidates([link_poses])[0]
         hits: set[int] = set()
-        for i, k in enumerate(ks):
-            cand = [j for j in np.nonzero(near[:, masks[i]].any(axis=1))[0] if j not in hits
+        for i, (k, (R, p)) in enumerate(zip(ks, link_poses.values())):
+            cand = [j for j in np.nonzero(candidates[:, i])[0] if j not in hits
                     and not (allow_target_contact and j == self._target and allowed[i])]
             if not cand:
                 continue
-            g.objects[k].setTransform(fcl.Transform(R[i], P[i]))
+            g.objects[k].setTransform(fcl.Transform(np.asarray(R, dtype=float), np.asarray(p, dtype=float)))
             hits.update(int(j) for j in cand if _collide(g.objects[k], self.scene_objects[j]))
         return [self.names[j] for j in sorted(hits)]
 

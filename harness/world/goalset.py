@@ -216,19 +216,28 @@ class YawFlips:
         The world model, the grasp region and the scene's collision checker.
     poses : dict
         ``{flip: (R, p)}``, the yaw's :func:`grasp_poses`.
+    hands : dict, optional
+        The yaw's :func:`hand_placements`; without it each orientation's reach and broad phase
+        are worked out when first asked for (the same answers).
     """
 
     def __init__(self, robot, region: GraspRegion, checker: CollisionChecker,
-                 poses: dict[bool, tuple[np.ndarray, np.ndarray]]):
+                 poses: dict[bool, tuple[np.ndarray, np.ndarray]], hands: dict | None = None):
         self.robot, self.region, self.checker, self.poses = robot, region, checker, poses
+        self._hands = hands
         self._hit: dict[bool, list[str] | None] = {}   # flip -> scene objects the hand hits, None: out of reach
 
     def _test(self, flip: bool) -> list[str] | None:
         if flip not in self._hit:
-            geo = _grasp_geometry(self.robot, self.region.frame)
-            R, p = self.poses[flip]
-            self._hit[flip] = (self.checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
-                               if geo.within_reach(R, p) else None)
+            if self._hands is not None:     # reach and broad phase already worked out (hand_placements)
+                hand = self._hands.get(flip)
+                self._hit[flip] = None if hand is None else self.checker.links_colliding_objects(
+                    hand[0], allow_target_contact=True, candidates=hand[1])
+            else:
+                geo = _grasp_geometry(self.robot, self.region.frame)
+                R, p = self.poses[flip]
+                self._hit[flip] = (self.checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
+                                   if geo.within_reach(R, p) else None)
         return self._hit[flip]
 
     def admissible(self, flip: bool) -> bool:
@@ -244,6 +253,28 @@ class YawFlips:
             if hit:
                 return _reason_of(hit)
         return None
+
+
+def hand_placements(robot, region: GraspRegion, checker: CollisionChecker,
+                    poses: list[dict[bool, tuple[np.ndarray, np.ndarray]]]) -> list[dict[bool, tuple]]:
+    """Per yaw of ``poses`` (:func:`grasp_poses`), ``{flip: (link poses, candidates)}`` for each
+    hand orientation within the arm's reach: the poses of the links rigidly attached to the grasp
+    frame and the scene primitives their grown spheres reach
+    (:meth:`~harness.world.collision.CollisionChecker.links_candidates`), the broad phase of
+    every yaw and orientation in one SDF evaluation instead of one per orientation tested
+    (bit-identical candidates); python-fcl still runs only for the orientations IK asks about."""
+    geo = _grasp_geometry(robot, region.frame)
+    keys, placements = [], []
+    for k, yaw_poses in enumerate(poses):
+        for flip in (False, True):
+            R, p = yaw_poses[flip]
+            if geo.within_reach(R, p):
+                keys.append((k, flip))
+                placements.append(geo.link_poses(R, p))
+    out: list[dict[bool, tuple]] = [{} for _ in poses]
+    for (k, flip), links, near in zip(keys, placements, checker.links_candidates(placements)):
+        out[k][flip] = (links, near)
+    return out
 
 
 def admissible_flips(robot, region: GraspRegion, checker: CollisionChecker,
@@ -344,7 +375,8 @@ def build_goal_set(robot, scene, start, n_yaw: int = 16, grasp_height: float = 0
     first = [np.asarray(start, dtype=float), robot.nominal][:ik_restarts]
     first_orders = flip_orders(robot, region, first)
     poses = grasp_poses(region, yaws)
-    flips = [YawFlips(robot, region, checker, poses[k]) for k in range(n_yaw)]
+    hands = hand_placements(robot, region, checker, poses)
+    flips = [YawFlips(robot, region, checker, poses[k], hands[k]) for k in range(n_yaw)]
     solved: dict[int, np.ndarray] = {}
     pending: dict[int, list[np.ndarray]] = {}      # yaw -> its colliding solutions so far
     dropped: dict[int, str] = {}

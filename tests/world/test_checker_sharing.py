@@ -66,3 +66,24 @@ def test_custom_self_pairs_get_their_own_tables(robot):
     few = CollisionChecker(robot, SCENES[0], self_pairs=[(links[0], links[5]), (links[1], links[6])])
     default = CollisionChecker(robot, SCENES[0])
     assert len(few._pairs) == 2 and len(default._pairs) > 2 and few._si is not default._si
+
+
+def test_batched_hand_broad_phase_is_the_one_at_a_time_one(robot):
+    # goalset.hand_placements asks links_candidates for every yaw and orientation at once: the
+    # same candidates as asking placement by placement, and the same contacts as without them
+    from harness.world.goalset import _grasp_geometry, grasp_poses, grasp_region_for, yaw_samples
+
+    some = 0
+    for scene in SCENES:
+        checker = CollisionChecker(robot, scene)
+        region = grasp_region_for(scene, 0.0, robot)
+        geo = _grasp_geometry(robot, region.frame)
+        hands = [geo.link_poses(*poses[flip]) for poses in grasp_poses(region, yaw_samples(16)) for flip in (False, True)]
+        batch = checker.links_candidates(hands)
+        for lp, near in zip(hands, batch):
+            assert np.array_equal(near, checker.links_candidates([lp])[0])
+            for allow in (False, True):
+                got = checker.links_colliding_objects(lp, allow_target_contact=allow, candidates=near)
+                assert got == checker.links_colliding_objects(lp, allow_target_contact=allow)
+                some += bool(got)
+    assert some and checker.links_candidates([]) == []
