@@ -93,10 +93,21 @@ def grasp_region_for(situation_or_scene, grasp_height: float, robot) -> GraspReg
         position, orientation = target["position"], target.get("orientation", (0.0, 0.0, 0.0, 1.0))
     else:
         position, orientation = target.position, target.orientation
+    axis = _axis_of(np.asarray(orientation, dtype=float).tobytes())
+    return GraspRegion(center=np.asarray(position, dtype=float) + grasp_height * axis, frame=robot.grasp_frame)
+
+
+@functools.lru_cache(maxsize=256)
+def _axis_of(quaternion: bytes) -> np.ndarray:
+    """The local z axis in the world of the (x, y, z, w) quaternion with these bytes (scipy's
+    matrix column, computed once per orientation: the targets stand upright, and a Rotation costs
+    ~0.1 ms in a driver that reads every situation's goal set). Keyed on the bytes, so 0.0 and
+    -0.0 stay apart; read-only, as it is shared."""
     from scipy.spatial.transform import Rotation
 
-    axis = Rotation.from_quat(orientation).as_matrix()[:, 2]
-    return GraspRegion(center=np.asarray(position, dtype=float) + grasp_height * axis, frame=robot.grasp_frame)
+    axis = Rotation.from_quat(np.frombuffer(quaternion, dtype=float)).as_matrix()[:, 2].copy()
+    axis.setflags(write=False)
+    return axis
 
 
 @dataclass(frozen=True)
