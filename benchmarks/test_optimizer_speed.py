@@ -11,6 +11,10 @@ suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default
   situation's goals (result includes the python-fcl check of the densely interpolated
   trajectory); ``test_goalset_chomp_descent`` the same without that check. Targets: median <= 20 ms
   (issue 14), <= 6 ms with the check at most 25 % of it (issue 19 item 1).
+- ``test_obstacle_kernel_against_frozen``: the obstacle kernel against its frozen predecessor
+  (``tests/optimizers/frozen_kernel.py``, the kernel before the waypoint-vectorised restructure;
+  the same bits, tested), per call on the straight lines and on the runs' final trajectories,
+  the two alternated in one process so that other load hits both alike.
 - ``test_numba_cold_start``: a fresh process compiling every kernel into an empty cache, against
   one loading them from the cache.
 
@@ -172,6 +176,34 @@ def test_goalset_chomp_descent(benchmark, setup):
     RESULTS["per_iteration_in_runs"], RESULTS["fixed_per_run"] = float(slope), float(intercept)
 
 
+def test_obstacle_kernel_against_frozen(benchmark, setup):
+    from tests.optimizers.frozen_kernel import FrozenObstacleCost
+
+    opt, field = setup["optimizer"], setup["field"]
+    frozen = FrozenObstacleCost(field)
+    trajectories = [straight_line(p.start, p.goal, opt.n_waypoints) for p in setup["problems"]]
+    trajectories += [np.ascontiguousarray(opt.solve(p).trajectory) for p in setup["problems"]]
+    frozen(trajectories[0])  # compiled (or loaded from numba's cache) outside the timing
+
+    def sweep(kernel):
+        for xi in trajectories:
+            kernel(xi)
+
+    benchmark.pedantic(sweep, args=(field,), rounds=50, iterations=1, warmup_rounds=2)
+    new_times, old_times = [], []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        sweep(frozen)
+        t1 = time.perf_counter()
+        sweep(field)
+        t2 = time.perf_counter()
+        old_times.append((t1 - t0) / len(trajectories))
+        new_times.append((t2 - t1) / len(trajectories))
+    RESULTS["kernel_new"], RESULTS["kernel_frozen"] = float(np.median(new_times)), float(np.median(old_times))
+    RESULTS["kernel_ratio"] = float(np.median(np.array(new_times) / np.array(old_times)))
+    benchmark.extra_info["new_over_frozen"] = RESULTS["kernel_ratio"]
+
+
 _COLD = """
 import time
 t0 = time.perf_counter()
@@ -239,6 +271,10 @@ def _summary(tr):
         check = RESULTS["run"] - RESULTS["descent"]
         lines.append(f"  the final python-fcl check, run minus optimisation: {ms(check)} = {check / RESULTS['run']:.0%} of "
                      f"a run (target <= 25 %; measured directly in benchmarks/test_collision_check_bench.py)")
+    if "kernel_ratio" in RESULTS:
+        lines.append(f"  obstacle kernel per call (FastObstacleCost, Python call included): {1e6 * RESULTS['kernel_new']:.1f} us "
+                     f"against {1e6 * RESULTS['kernel_frozen']:.1f} us for the frozen pre-restructure kernel, alternated: "
+                     f"new/frozen {RESULTS['kernel_ratio']:.3f}")
     if "cold_first_call" in RESULTS:
         lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
                      f"from the cache {RESULTS['warm_first_call']:.2f} s")
