@@ -25,8 +25,8 @@ import time
 import numpy as np
 import pytest
 
-import harness.world.goalset as goalset
 from harness.suite import load_suite
+from harness.world import goalset
 from harness.world.goalset import build_goal_set
 from harness.world.ik import solve_ik
 from harness.world.robot import load_robot

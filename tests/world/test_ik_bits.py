@@ -6,8 +6,8 @@ make (successes, stalls and attempts that run out of iterations alike)."""
 import numpy as np
 import pytest
 
-import harness.world.goalset as goalset
 from harness.suite import load_suite
+from harness.world import goalset
 from harness.world.robot import load_robot
 from harness.world.situations import sample_situation
 from harness.worlds import _ik_seed
