@@ -178,6 +178,7 @@ class _GraspGeometry:
             lf = m.frames[m.getFrameId(link)]
             if lf.parentJoint == joint:
                 self.rigid[link] = inv_grasp @ lf.placement.homogeneous     # link in the grasp frame
+        self._rigid_stack = np.stack(list(self.rigid.values())) if self.rigid else np.zeros((0, 4, 4))
         self.joint_in_grasp = inv_grasp                                      # grasp joint frame in the grasp frame
         ch = robot.chain
         # joint 1's origin does not move; every later offset adds at most its length
@@ -192,6 +193,15 @@ class _GraspGeometry:
             TM = T @ M                       # once per link (the same product the pose is cut from)
             out[link] = (TM[:3, :3], TM[:3, 3])
         return out
+
+    def link_poses_many(self, R: np.ndarray, p: np.ndarray) -> list[dict[str, tuple[np.ndarray, np.ndarray]]]:
+        """:meth:`link_poses` of many grasp poses, R (n,3,3) and p (n,3), in one stacked product
+        (numpy's matmul over the stack: the same 4x4 products, bit for bit, as one at a time)."""
+        T = np.zeros((len(R), 4, 4))
+        T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, p, 1.0     # np.eye(4) with R and p written in
+        TM = T[:, None] @ self._rigid_stack[None]                 # (n, links, 4, 4)
+        links = list(self.rigid)
+        return [{link: (TM[i, l, :3, :3], TM[i, l, :3, 3]) for l, link in enumerate(links)} for i in range(len(R))]
 
     def within_reach(self, R: np.ndarray, p: np.ndarray) -> bool:
         origin = R @ self.joint_in_grasp[:3, 3] + p
@@ -275,13 +285,10 @@ def hand_placements(robot, region: GraspRegion, checker: CollisionChecker,
     every yaw and orientation in one SDF evaluation instead of one per orientation tested
     (bit-identical candidates); python-fcl still runs only for the orientations IK asks about."""
     geo = _grasp_geometry(robot, region.frame)
-    keys, placements = [], []
-    for k, yaw_poses in enumerate(poses):
-        for flip in (False, True):
-            R, p = yaw_poses[flip]
-            if geo.within_reach(R, p):
-                keys.append((k, flip))
-                placements.append(geo.link_poses(R, p))
+    keys = [(k, flip) for k, yaw_poses in enumerate(poses) for flip in (False, True)
+            if geo.within_reach(*yaw_poses[flip])]
+    placements = (geo.link_poses_many(np.array([poses[k][flip][0] for k, flip in keys]),
+                                      np.array([poses[k][flip][1] for k, flip in keys])) if keys else [])
     out: list[dict[bool, tuple]] = [{} for _ in poses]
     for (k, flip), links, near in zip(keys, placements, checker.links_candidates(placements)):
         out[k][flip] = (links, near)

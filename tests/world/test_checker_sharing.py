@@ -87,3 +87,19 @@ def test_batched_hand_broad_phase_is_the_one_at_a_time_one(robot):
                 assert got == checker.links_colliding_objects(lp, allow_target_contact=allow)
                 some += bool(got)
     assert some and checker.links_candidates([]) == []
+
+
+def test_stacked_link_poses_are_the_one_at_a_time_ones(robot):
+    # hand_placements poses the hand at every yaw and orientation in one stacked product
+    from harness.world.goalset import _grasp_geometry, grasp_poses, grasp_region_for, yaw_samples
+
+    region = grasp_region_for(SCENES[1], 0.02, robot)
+    geo = _grasp_geometry(robot, region.frame)
+    poses = [pose[flip] for pose in grasp_poses(region, yaw_samples(37)) for flip in (False, True)]
+    many = geo.link_poses_many(np.array([R for R, _ in poses]), np.array([p for _, p in poses]))
+    for (R, p), got in zip(poses, many):
+        want = geo.link_poses(R, p)
+        assert list(got) == list(want)
+        for link in want:
+            assert all(np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes()
+                       for a, b in zip(got[link], want[link]))
