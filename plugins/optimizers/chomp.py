@@ -43,6 +43,14 @@ def _obstacle_cost_class(backend: str):
 
 
 @functools.lru_cache(maxsize=8)
+def _obstacle_field(backend: str, robot, scene, collision_clearance, include_target, approach_fraction):
+    # one situation's goals share it: building it (~15 us) and its first call's fresh ~300 kB of
+    # scratch pages cost more per run than reusing them
+    return _obstacle_cost_class(backend)(robot, scene, collision_clearance, include_target,
+                                         approach_fraction=approach_fraction)
+
+
+@functools.lru_cache(maxsize=8)
 def _collision_checker(robot, scene):
     # one situation's goals share robot and scene; building the fcl hulls is the expensive part
     from harness.world.collision import CollisionChecker
@@ -210,12 +218,13 @@ class Chomp(Optimizer):
         return attach_endpoints(traj, problem.start, None if self._free_goal else problem.goal)
 
     def obstacle_field(self, problem: Problem):
-        """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene."""
+        """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene, shared by every run
+        with the same robot, scene and obstacle parameters (a field holds no state between calls
+        but its scratch buffers, which it overwrites before reading)."""
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
-        field = _obstacle_cost_class(self.backend)
-        return field(problem.robot, problem.scene, self.collision_clearance, self.include_target,
-                     approach_fraction=self.target_approach_fraction)
+        return _obstacle_field(self.backend, problem.robot, problem.scene, self.collision_clearance,
+                               self.include_target, self.target_approach_fraction)
 
     def _step(self, problem: Problem, metric: SmoothnessMetric) -> tuple[Step, object]:
         return chomp_step, None

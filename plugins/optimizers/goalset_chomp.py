@@ -142,8 +142,8 @@ class GoalSetChomp(Chomp):
             return False
         # the formulas either are the region's or are not, whatever the configuration: checked once
         # per (robot, region), keyed on what a frozen region's methods read (its centre array
-        # itself is unhashable)
-        key = (problem.robot, type(region), region.frame, tuple(np.asarray(region.center, dtype=float).tolist()))
+        # itself is unhashable; its bytes keep 0.0 and -0.0 apart, which can only cost a check)
+        key = (problem.robot, type(region), region.frame, np.asarray(region.center, dtype=float).tobytes())
         if key not in _GRASP_CHECKED:
             if len(_GRASP_CHECKED) >= 4096:
                 _GRASP_CHECKED.clear()
@@ -165,13 +165,18 @@ class GoalSetChomp(Chomp):
         xi = run.trajectory
         robot = problem.robot
         q, residual = project_goal(robot, problem.region, xi[-1])
+        before = xi.tobytes()
         a = metric.A_inv[:, -1]
         xi[metric.free] += np.outer(a / a[-1], q - xi[-1])
         np.clip(xi[metric.free], robot.lower, robot.upper, out=xi[metric.free])
         xi[-1] = q
-        f_obs, _ = field(xi)
+        if xi.tobytes() == before:
+            # the goal was on the surface already (most runs): both loops end on an evaluated
+            # iterate and report w f_obs of it, the same bits field(xi) would give again (~60 us)
+            obstacle = run.cost_obstacle
+        else:
+            obstacle = self.obstacle_cost_weight * field(xi)[0]
         prior = self.smoothness_cost_weight * metric.cost(xi)
-        obstacle = self.obstacle_cost_weight * f_obs
         run.cost_prior, run.cost_obstacle, run.cost = prior, obstacle, prior + obstacle
         run.cost_history = np.append(run.cost_history, run.cost)
         if residual > RESULT_TOL:

@@ -117,7 +117,7 @@ def test_the_check_part_compiles_the_step_helpers_for_the_descent_part(tmp_path)
 
 
 def _one_each(signatures: dict) -> bool:
-    """One specialisation per kernel; a shared helper of harness.world.kernels compiled as a
-    function of its own, once per flavour of its callers' arrays (the obstacle kernel's read-only
-    scene arrays, the collision check's writable ones)."""
-    return all(len(v) <= (2 if k.startswith("harness.world.kernels.") else 1) for k, v in signatures.items())
+    """One specialisation per kernel, the shared SDF helpers of harness.world.kernels included:
+    every caller hands them the same numba types since 30480e3 (the obstacle kernel, the collision
+    check and the features all pass read-only scene arrays; tests/world/test_kernel_types.py)."""
+    return all(len(v) <= 1 for v in signatures.values())
