@@ -103,11 +103,31 @@ def padded_index(codes: np.ndarray, n_groups: int) -> np.ndarray:
     return index
 
 
+def feature_matrix(table: GoalTable) -> np.ndarray:
+    """``table.X`` bit for bit, in the same (column-major) layout, column by column.
+
+    ``frame.loc[:, columns]`` builds a new frame first (~0.3-0.8 ms); learners take the matrix of
+    every situation they score. The layout matters: numpy's and the BLAS's sums run in a different
+    order over a row-major copy.
+    """
+    frame = table.frame
+    return np.array([frame[c].to_numpy(dtype=float) for c in table.feature_columns]).T
+
+
 def fit_scaler(X: np.ndarray) -> StandardScaler:
     """Standardise with training statistics; a constant column is only centred."""
     from sklearn.preprocessing import StandardScaler
 
     return StandardScaler().fit(X)
+
+
+def standardise(scaler: StandardScaler, X: np.ndarray) -> np.ndarray:
+    """``scaler.transform(X)`` for a float64 matrix, bit for bit, without its input validation.
+
+    StandardScaler subtracts ``mean_`` and then divides by ``scale_``; its checks cost ~0.3 ms a
+    call, and learners standardise once per situation they score.
+    """
+    return (X - scaler.mean_) / scaler.scale_
 
 
 class GoalLearner(Learner):
@@ -141,7 +161,7 @@ class GoalLearner(Learner):
         return self._checked_X(table)
 
     def _checked_X(self, table: GoalTable) -> np.ndarray:
-        X = table.X
+        X = feature_matrix(table)
         if not np.isfinite(X).all():
             bad = [c for c, ok in zip(table.feature_columns, np.isfinite(X).all(axis=0)) if not ok]
             raise ValueError(f"{type(self).__name__}: non-finite values in feature column(s) {bad}")

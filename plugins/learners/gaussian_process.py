@@ -5,7 +5,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from harness_plugins.learners._common import CostRegressor, fit_scaler
+from harness_plugins.learners._common import CostRegressor, fit_scaler, standardise
 from threadpoolctl import ThreadpoolController
 
 from harness import hookimpl
@@ -128,7 +128,7 @@ class GaussianProcess(CostRegressor):
             X, y = X[pick], y[pick]
         self.n_samples_fit_ = len(X)
         self.scaler_ = fit_scaler(X)
-        Z = self.scaler_.transform(X)
+        Z = standardise(self.scaler_, X)
         kernel = ConstantKernel(1.0, (1e-2, 1e4)) * RBF(
             length_scale=self.length_scale, length_scale_bounds=tuple(self.length_scale_bounds)
         ) + WhiteKernel(noise_level=0.1, noise_level_bounds=(1e-6, 1e1))
@@ -153,8 +153,7 @@ class GaussianProcess(CostRegressor):
     def score(self, table: GoalTable) -> np.ndarray:
         X = self._features(table)
         with _one_blas_thread():
-            # StandardScaler.transform's arithmetic (subtract, then divide) without its ~0.1 ms of input checks
-            return self.gp_.predict((X - self.scaler_.mean_) / self.scaler_.scale_)
+            return self.gp_.predict(standardise(self.scaler_, X))
 
 
 @hookimpl

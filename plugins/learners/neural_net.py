@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from harness_plugins.learners._common import CostRegressor, fit_scaler
+from harness_plugins.learners._common import CostRegressor, fit_scaler, standardise
 
 from harness import hookimpl
 from harness.api import GoalTable
@@ -11,6 +11,26 @@ from harness.api import GoalTable
 HIDDEN_SIZES = [8, 16, 32]
 WEIGHT_DECAYS = [1e-3, 1e-2, 1e-1]
 TRUNCATE_QUANTILES = [0.3, 0.5, 0.7, 0.9, 1.0]
+
+
+def _flat_parameters(tensors):
+    """Leaf copies of ``tensors`` that are views of one flat vector, with gradients in one flat buffer.
+
+    Returns the views and the flat vector, whose ``grad`` is the buffer: torch's L-BFGS then works on
+    a single tensor, and a backward pass (gradients accumulate in place into an existing ``grad``)
+    fills the buffer through the views, in the order ``torch.cat`` of the four would give.
+    """
+    import torch
+
+    flat = torch.cat([t.detach().reshape(-1) for t in tensors])
+    flat.grad = torch.zeros_like(flat)
+    sizes = [t.numel() for t in tensors]
+    views = []
+    for t, value, grad in zip(tensors, flat.split(sizes), flat.grad.split(sizes)):
+        view = value.view_as(t).requires_grad_()
+        view.grad = grad.view_as(t)
+        views.append(view)
+    return (*views, flat)
 
 
 class NeuralNet(CostRegressor):
@@ -82,7 +102,7 @@ class NeuralNet(CostRegressor):
         self.y_scale_ = float(y.std()) or 1.0
         import torch  # here, not at the top: a suite without the neural net never loads torch
 
-        Xt = torch.from_numpy(self.scaler_.transform(X).astype(np.float64))
+        Xt = torch.from_numpy(standardise(self.scaler_, X))
         yt = torch.from_numpy((y - self.y_mean_) / self.y_scale_)
 
         threads = torch.get_num_threads()
@@ -95,36 +115,41 @@ class NeuralNet(CostRegressor):
                 torch.manual_seed(self.random_state)
                 hidden = torch.nn.Linear(X.shape[1], int(self.hidden_size), dtype=torch.float64)
                 out = torch.nn.Linear(int(self.hidden_size), 1, dtype=torch.float64)
-            params = [*hidden.parameters(), *out.parameters()]
+            W1, b1, W2, b2, flat = _flat_parameters([hidden.weight, hidden.bias, out.weight, out.bias])
+            # One flat parameter in the order torch's L-BFGS would concatenate the four: the same
+            # vectors, gradients and steps, without its per-tensor bookkeeping on every evaluation.
             optimizer = torch.optim.LBFGS(
-                params, lr=1.0, max_iter=int(self.max_iter), history_size=20,
+                [flat], lr=1.0, max_iter=int(self.max_iter), history_size=20,
                 tolerance_grad=1e-6, tolerance_change=1e-9, line_search_fn="strong_wolfe",
             )
+            weight_decay = self.weight_decay
+
+            def loss_of() -> torch.Tensor:
+                pred = torch.nn.functional.linear(torch.tanh(torch.nn.functional.linear(Xt, W1, b1)), W2, b2)
+                return torch.mean((pred.squeeze(1) - yt) ** 2) + weight_decay * (W1.pow(2).sum() + W2.pow(2).sum())
 
             def objective() -> torch.Tensor:
-                optimizer.zero_grad()
-                pred = out(torch.tanh(hidden(Xt))).squeeze(1)
-                loss = torch.mean((pred - yt) ** 2) + self.weight_decay * (
-                    hidden.weight.pow(2).sum() + out.weight.pow(2).sum()
-                )
+                flat.grad.zero_()  # backward accumulates into the views of this buffer
+                loss = loss_of()
                 loss.backward()
                 return loss
 
             optimizer.step(objective)
-            self.loss_ = float(objective().detach())
+            with torch.no_grad():  # the final objective's value; its gradient is not needed
+                self.loss_ = float(loss_of())
         finally:
             torch.set_num_threads(threads)
             torch.use_deterministic_algorithms(deterministic)
 
-        self.W1_ = hidden.weight.detach().numpy().T.copy()
-        self.b1_ = hidden.bias.detach().numpy().copy()
-        self.w2_ = out.weight.detach().numpy()[0].copy()
-        self.b2_ = float(out.bias.detach().numpy()[0])
+        self.W1_ = W1.detach().numpy().T.copy()
+        self.b1_ = b1.detach().numpy().copy()
+        self.w2_ = W2.detach().numpy()[0].copy()
+        self.b2_ = float(b2.detach().numpy()[0])
         return self
 
     def score(self, table: GoalTable) -> np.ndarray:
         X = self._features(table)
-        Z = self.scaler_.transform(X)
+        Z = standardise(self.scaler_, X)
         pred = np.tanh(Z @ self.W1_ + self.b1_) @ self.w2_ + self.b2_
         return pred * self.y_scale_ + self.y_mean_
 

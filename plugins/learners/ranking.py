@@ -9,6 +9,7 @@ from harness_plugins.learners._common import (
     fit_scaler,
     padded_index,
     situation_codes,
+    standardise,
 )
 
 from harness import hookimpl
@@ -96,7 +97,7 @@ class RankingLearner(GoalLearner):
             raise ValueError("RankingLearner: every training run failed; nothing to fit")
         X, cost = X[keep], cost[keep]
         self.scaler_ = fit_scaler(X)
-        Z = self.scaler_.transform(X)
+        Z = standardise(self.scaler_, X)
         codes, uniques = situation_codes(table.situation_ids[keep])
 
         first, second, gap = [], [], []
@@ -131,7 +132,7 @@ class RankingLearner(GoalLearner):
 
     def score(self, table: GoalTable) -> np.ndarray:
         X = self._features(table)
-        return self.scaler_.transform(X) @ self.coef_
+        return standardise(self.scaler_, X) @ self.coef_
 
 
 @hookimpl

@@ -9,6 +9,7 @@ from harness_plugins.learners._common import (
     fit_scaler,
     situation_codes,
     situation_minimum,
+    standardise,
 )
 
 from harness import hookimpl
@@ -100,7 +101,7 @@ class SvmLearner(GoalLearner):
         self.constant_label_ = None
         self.svc_ = LinearSVC(
             C=self.C, class_weight="balanced", dual="auto", max_iter=20_000, random_state=self.random_state
-        ).fit(self.scaler_.transform(X), y.astype(int))
+        ).fit(standardise(self.scaler_, X), y.astype(int))
         return self
 
     def decision_function(self, table: GoalTable) -> np.ndarray:
@@ -108,7 +109,7 @@ class SvmLearner(GoalLearner):
         X = self._features(table)
         if self.svc_ is None:
             return np.full(len(X), 1.0 if self.constant_label_ else -1.0)
-        return self.svc_.decision_function(self.scaler_.transform(X))
+        return self.svc_.decision_function(standardise(self.scaler_, X))
 
     def score(self, table: GoalTable) -> np.ndarray:
         return -self.decision_function(table)
