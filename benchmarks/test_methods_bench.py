@@ -4,11 +4,17 @@ experiment from a cold cache in 60 s; measured here, never asserted in tests).
 * ``build_worlds`` for 48 situations of the Fig. 9 training split, in the driver and through a
   2-worker process executor (fig9_main builds 228);
 * one neural-net and one GP fit on a Fig. 9-sized training table (~1,150 rows, 8 features);
+* the neural net's fit against its frozen dc21e00 copy (tests/learners/frozen_neural_net.py), alternated
+  in one process at grid points of both variants, new/frozen printed (issue 19; the same weights, tested);
 * the neural net's data-efficient validation search (3 x 3 x 5 = 45 fits), as the pipeline runs it.
 
 Run with ``python -m pytest benchmarks/test_methods_bench.py``.
 """
 
+import os
+import time
+
+import numpy as np
 import pytest
 from harness_plugins.learners.gaussian_process import GaussianProcess
 from harness_plugins.learners.neural_net import NeuralNet
@@ -17,8 +23,17 @@ from harness.checks import synthetic_goal_table
 from harness.evaluation import evaluate_method
 from harness.executors import make_executor
 from harness.suite import load_suite
-from harness.worlds import build_worlds
 from harness.world.robot import load_robot
+from harness.worlds import build_worlds
+from tests.learners.frozen_neural_net import FrozenNeuralNet
+
+NEURAL_NET_POINTS = [
+    {"variant": "vanilla", "hidden_size": 8, "weight_decay": 1e-3},
+    {"variant": "vanilla", "hidden_size": 16, "weight_decay": 1e-2},
+    {"variant": "vanilla", "hidden_size": 32, "weight_decay": 1e-1},
+    {"variant": "data_efficient", "hidden_size": 8, "weight_decay": 1e-2, "truncate_quantile": 0.3},
+    {"variant": "data_efficient", "hidden_size": 32, "weight_decay": 1e-3, "truncate_quantile": 0.9},
+]
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +69,32 @@ def test_goal_sets_two_process_workers(benchmark, fig9_train):
 def test_neural_net_fit(benchmark, tables):
     NeuralNet().fit(tables[0])  # torch's one-off set-up outside the timing
     benchmark(NeuralNet(hidden_size=16).fit, tables[0])
+
+
+def test_neural_net_fit_against_frozen(benchmark, tables):
+    """Per-fit time of the current and the frozen dc21e00 fit, alternated round by round so that other
+    load on the machine hits both alike; the benchmark itself times the current fits of a round."""
+    train = tables[0]
+    NeuralNet().fit(train)  # torch's one-off set-up outside the timing
+    times = {"new": {}, "frozen": {}}
+
+    def one_round(cls, key):
+        for i, params in enumerate(NEURAL_NET_POINTS):
+            start = time.perf_counter()
+            cls(**params).fit(train)
+            times[key].setdefault(i, []).append(time.perf_counter() - start)
+
+    for _ in range(3):
+        one_round(FrozenNeuralNet, "frozen")
+        one_round(NeuralNet, "new")
+    benchmark.pedantic(one_round, args=(NeuralNet, "new"), rounds=3, iterations=1,
+                       setup=lambda: one_round(FrozenNeuralNet, "frozen"))
+    print(f"\nneural-net fit, {len(train.frame)} rows, median of {len(times['new'][0])} alternated rounds "
+          f"(load {os.getloadavg()[0]:.1f}):")
+    for i, params in enumerate(NEURAL_NET_POINTS):
+        new, old = np.median(times["new"][i]), np.median(times["frozen"][i])
+        print(f"  {params}: frozen {old * 1e3:.1f} ms, new {new * 1e3:.1f} ms, new/frozen {new / old:.3f}")
+        benchmark.extra_info[f"new_over_frozen_{i}"] = round(new / old, 3)
 
 
 def test_gaussian_process_fit(benchmark, tables):
