@@ -521,8 +521,8 @@ class CollisionChecker:
         hull can travel relative to the other along a segment (a hull point lies in one of its
         link's grown spheres, so it is at most ρ + bound from each joint's origin): along the path
         from a row with d > 0 the distance stays positive while the summed moves stay below d, so
-        one distance clears a run of segments; a segment it cannot reach is cleared by the
-        distances at both its ends, d_t + d_t+1 > moves_t."""
+        one distance clears a run of segments; a run it cannot reach is cleared by the distances
+        at both its ends, d_t + d_e > the run's summed moves (one segment: d_t + d_t+1 > moves_t)."""
         T = len(X)
         n_pairs = len(self._pairs)
         ok = np.empty((T - 1, n_pairs), dtype=np.bool_)
@@ -561,12 +561,26 @@ class CollisionChecker:
                 continue
             d = at(t)
             if d > 0.0:
+                # one distance clears the segments ahead while their summed moves stay below it
                 travelled, e = 0.0, t
-                while e < len(todo) and travelled + moves[e] < d:
+                while e < len(todo) and todo[e] and travelled + moves[e] < d:
                     travelled += moves[e]
-                    out[e] = True
                     e += 1
+                # two distances d, d' at the ends of a run of segments clear it while the moves
+                # sum to less than d + d' (a point s along has d - s > 0 or d' - (moves - s) > 0).
+                # The far end is guessed about as far from contact as this one: the wrist's hulls
+                # stay a few cm apart while a segment moves them ~1.5 cm, so one new distance per
+                # two or three segments instead of one per segment; a wrong guess costs one call
+                far, span = e, travelled
+                while far < len(todo) and todo[far] and span + moves[far] < 2.0 * d:
+                    span += moves[far]
+                    far += 1
+                if far > max(e, t + 1) and at(far) > 0.0 and d + dist[far] > span:
+                    out[t:far] = True
+                    t = far
+                    continue
                 if e > t:
+                    out[t:e] = True
                     t = e
                     continue
                 out[t] = at(t + 1) > 0.0 and d + dist[t + 1] > moves[t]
