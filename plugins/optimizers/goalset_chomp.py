@@ -19,6 +19,8 @@ correction is spread over the trajectory as the A-smallest deformation that move
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from harness_plugins.optimizers.chomp import Chomp
 from harness_plugins.optimizers.covariant import DescentResult, Step
@@ -100,13 +102,22 @@ def project_goal(robot, region, q: np.ndarray, max_iterations: int = 50) -> tupl
     """
     q = np.array(q, dtype=float)
     h = region.residual(robot, q)
+    size = _norm(h)
     for _ in range(max_iterations):
-        if np.linalg.norm(h) <= PROJECTION_TOL:
+        if size <= PROJECTION_TOL:
             break
         C = region.jacobian(robot, q)
         q = np.clip(q - C.T @ _solve_psd(C @ C.T, h), robot.lower, robot.upper)
         h = region.residual(robot, q)
-    return q, float(np.linalg.norm(h))
+        size = _norm(h)
+    return q, size
+
+
+def _norm(h: np.ndarray) -> float:
+    # np.linalg.norm of a float vector is sqrt(h.dot(h)) (the same ddot, a correctly rounded sqrt);
+    # its wrapper costs more than the 5-vector's arithmetic, and runs after every descent
+    h = np.asarray(h, dtype=float).ravel()
+    return math.sqrt(h.dot(h))
 
 
 # (robot, region class, frame, centre) -> whether the compiled grasp residual is the region's

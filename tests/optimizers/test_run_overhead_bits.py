@@ -125,3 +125,12 @@ def test_the_field_is_shared_per_robot_scene_and_parameters(problems):
     assert opt.obstacle_field(p) is not GoalSetChomp(include_target=False).obstacle_field(p)
     assert opt.obstacle_field(p) is not GoalSetChomp(target_approach_fraction=0.3).obstacle_field(p)
     assert opt.obstacle_field(p) is not GoalSetChomp(backend="reference").obstacle_field(p)
+
+
+def test_the_projection_norm_is_numpys():
+    from harness_plugins.optimizers.goalset_chomp import _norm
+
+    rng = np.random.default_rng(5)
+    for scale in (1e-12, 1e-7, 1e-3, 1.0, 1e3):
+        for h in rng.normal(0, scale, (2000, 5)):
+            assert np.float64(_norm(h)).tobytes() == np.float64(np.linalg.norm(h)).tobytes()
