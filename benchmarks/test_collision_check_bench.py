@@ -8,6 +8,10 @@ item 1), on the final trajectories of Goal Set CHOMP runs in the benchmarks' clu
 - ``test_check_culled``: :meth:`CollisionChecker.trajectory_first_contact`, the same culling compiled
   (``harness.world.cull``) with runs of segments cleared by one hull distance (same verdict as the
   full check, tested in tests/world/test_allowed_contact.py).
+- ``test_hull_stage_two_ended``: the culled check with the self-collision hull stage as it is
+  (a run of segments also cleared by the hull distances at its two ends) against the one-ended
+  rule it replaced (kept here), alternated in one process so that other load hits both alike;
+  also how many python-fcl distances each asks for.
 
 The summary prints the speed-up and the share of a Goal Set CHOMP run the culled check takes
 (target: at most 25 %). Run with ``python -m pytest benchmarks/test_collision_check_bench.py
@@ -78,6 +82,87 @@ def test_check_culled(benchmark, finals):
            "culled_ms")
 
 
+def _one_ended_hull_cleared(checker):
+    """CollisionChecker._hull_cleared as it was before the two-ended runs (dc21e00), bound to ``checker``."""
+    import fcl
+
+    def hull_cleared(n, R, P, todo, moves):
+        g = checker.geometry
+        i, j = checker._pairs[n]
+        oi, oj = g.objects[i], g.objects[j]
+        req = fcl.DistanceRequest()
+        dist: dict[int, float] = {}
+
+        def at(t: int) -> float:
+            if t not in dist:
+                oi.setTransform(fcl.Transform(R[t, i], P[t, i]))
+                oj.setTransform(fcl.Transform(R[t, j], P[t, j]))
+                dist[t] = fcl.distance(oi, oj, req, fcl.DistanceResult())
+            return dist[t]
+
+        out = np.zeros(len(todo), dtype=bool)
+        t = 0
+        while t < len(todo):
+            if not todo[t]:
+                t += 1
+                continue
+            d = at(t)
+            if d > 0.0:
+                travelled, e = 0.0, t
+                while e < len(todo) and travelled + moves[e] < d:
+                    travelled += moves[e]
+                    out[e] = True
+                    e += 1
+                if e > t:
+                    t = e
+                    continue
+                out[t] = at(t + 1) > 0.0 and d + dist[t + 1] > moves[t]
+            t += 1
+        return out
+
+    return hull_cleared
+
+
+def test_hull_stage_two_ended(benchmark, finals):
+    import fcl
+
+    from harness.world import collision
+
+    checker, trajs, a = finals
+    one_ended = CollisionChecker(checker.robot, checker.scene)
+    one_ended._hull_cleared = _one_ended_hull_cleared(one_ended)
+
+    def sweep(c):
+        return [c.trajectory_first_contact(traj, 0.02, approach_fraction=a) for traj in trajs]
+
+    assert sweep(one_ended) == sweep(checker)
+    benchmark.pedantic(sweep, args=(checker,), rounds=20, iterations=1, warmup_rounds=1)
+    calls = {}
+    real = collision.fcl.distance
+    for name, c in (("one", one_ended), ("two", checker)):
+        count = [0]
+
+        def counted(*args, count=count):
+            count[0] += 1
+            return real(*args)
+
+        collision.fcl.distance = counted
+        try:
+            sweep(c)
+        finally:
+            collision.fcl.distance = real
+        calls[name] = count[0] / len(trajs)
+    assert fcl.distance is real
+    times = {"one": [], "two": []}
+    for r in range(20):
+        for name in (("one", "two") if r % 2 else ("two", "one")):
+            t0 = time.perf_counter()
+            sweep(one_ended if name == "one" else checker)
+            times[name].append((time.perf_counter() - t0) / len(trajs))
+    RESULTS["hull_one_ms"], RESULTS["hull_two_ms"] = (1e3 * float(np.median(times[k])) for k in ("one", "two"))
+    RESULTS["hull_one_calls"], RESULTS["hull_two_calls"] = calls["one"], calls["two"]
+
+
 def test_verdicts_agree(finals, reference):
     checker, trajs, a = finals
     for traj in trajs:
@@ -98,3 +183,7 @@ def _summary():
               f"the full check, {numpy / RESULTS['culled_ms']:.1f}x the numpy culling); "
               f"a whole Goal Set CHOMP run {RESULTS.get('run_ms', float('nan')):.1f} ms median, so the "
               f"check is {100 * RESULTS['culled_ms'] / RESULTS.get('run_ms', float('nan')):.0f} % of it")
+    if "hull_two_ms" in RESULTS:
+        print(f"hull stage, alternated: the check {RESULTS['hull_one_ms']:.3f} ms with the one-ended rule, "
+              f"{RESULTS['hull_two_ms']:.3f} ms two-ended ({RESULTS['hull_two_ms'] / RESULTS['hull_one_ms']:.2f}); "
+              f"python-fcl distances per trajectory {RESULTS['hull_one_calls']:.1f} -> {RESULTS['hull_two_calls']:.1f}")
