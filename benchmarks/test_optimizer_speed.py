@@ -139,15 +139,31 @@ def test_iteration_fast(benchmark, setup):
     benchmark.extra_info["interleaved_ratio"] = RESULTS["interleaved_ratio"]
 
 
-def test_goalset_chomp_run(benchmark, setup):
+def test_goalset_chomp_run(benchmark, setup, monkeypatch):
+    from harness_plugins.optimizers import covariant_numba
+
     opt, problems = setup["optimizer"], itertools.cycle(setup["problems"])
-    results = []
+    results, outside = [], []
+    # the compiled loop's own time, so that what each run spends around it (setup, the final
+    # projection, the python-fcl check, the result) is measured on the same runs
+    compiled, loop_s = covariant_numba.descend, [0.0]
+
+    def timed_descend(*args):
+        t0 = time.perf_counter()
+        out = compiled(*args)
+        loop_s[0] = time.perf_counter() - t0
+        return out
+
+    monkeypatch.setattr(covariant_numba, "descend", timed_descend)
 
     def run():
+        t0 = time.perf_counter()
         results.append(opt.solve(next(problems)))
+        outside.append(time.perf_counter() - t0 - loop_s[0])
 
     benchmark.pedantic(run, rounds=6 * len(setup["problems"]), iterations=1)
     RESULTS["run"] = benchmark.stats.stats.median
+    RESULTS["run_outside_loop"] = float(np.median(outside))
     its = np.array([r.iterations for r in results])
     RESULTS["run_iterations_median"] = float(np.median(its))
     RESULTS["run_iterations_max"] = float(its.max())
@@ -263,6 +279,8 @@ def _summary(tr):
         lines.append(f"  Goal Set CHOMP run (solve, incl. python-fcl check): {ms(RESULTS['run'])} (target <= 6 ms, issue 19); "
                      f"iterations median {RESULTS['run_iterations_median']:.0f}, max {RESULTS['run_iterations_max']:.0f}; "
                      f"converged {RESULTS['run_converged']:.0%}, collision free {RESULTS['run_collision_free']:.0%}")
+        lines.append(f"  of a run, outside the compiled loop (setup, final projection, python-fcl check, result): "
+                     f"{ms(RESULTS['run_outside_loop'])} median")
     if "descent" in RESULTS:
         lines.append(f"  optimisation alone (no collision check): {ms(RESULTS['descent'])} = "
                      f"{ms(RESULTS['fixed_per_run'])} fixed + {1e6 * RESULTS['per_iteration_in_runs']:.1f} us "
