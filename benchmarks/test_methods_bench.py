@@ -6,6 +6,9 @@ experiment from a cold cache in 60 s; measured here, never asserted in tests).
 * one neural-net and one GP fit on a Fig. 9-sized training table (~1,150 rows, 8 features);
 * the neural net's fit against its frozen dc21e00 copy (tests/learners/frozen_neural_net.py), alternated
   in one process at grid points of both variants, new/frozen printed (issue 19; the same weights, tested);
+* every learner's per-situation score (as the validation search and the test choices call it) with
+  _common's shortcuts against the library calls they replace (``table.X``, ``StandardScaler.transform``),
+  alternated in one process, library/shortcut printed;
 * the neural net's data-efficient validation search (3 x 3 x 5 = 45 fits), as the pipeline runs it.
 
 Run with ``python -m pytest benchmarks/test_methods_bench.py``.
@@ -16,6 +19,7 @@ import time
 
 import numpy as np
 import pytest
+from harness_plugins.learners import _common, gaussian_process, ioc, linear, neural_net, ranking, svm
 from harness_plugins.learners.gaussian_process import GaussianProcess
 from harness_plugins.learners.neural_net import NeuralNet
 
@@ -106,3 +110,43 @@ def test_neural_net_data_efficient_search(benchmark, tables):
     grid = NeuralNet.hyperparameter_grid("data_efficient")
     benchmark.pedantic(evaluate_method, args=(NeuralNet, "neural_net", "data_efficient", {}, grid, train,
                                               validation, test, None, 0), rounds=1, iterations=1)
+
+
+SCORED = [(svm, "SvmLearner"), (ioc, "IocLearner"), (ranking, "RankingLearner"), (linear, "LinearRegression"),
+          (gaussian_process, "GaussianProcess"), (neural_net, "NeuralNet")]
+
+
+def test_scoring_shortcuts_against_library_calls(benchmark, tables, monkeypatch):
+    """Per-situation scores of every learner over the test split's situations (outcomes hidden), with
+    ``_common.feature_matrix``/``standardise`` and with ``table.X``/``StandardScaler.transform``
+    swapped back in, alternated; the benchmark times one shortcut pass over all learners."""
+    train, _, test = tables
+    subs = [sub.without_outcomes() for _, sub in test.groups()]
+    fitted = [(module, getattr(module, name)().fit(train)) for module, name in SCORED]
+
+    def one_pass(module, learner):
+        method = getattr(learner, "decision_function", learner.score)
+        for sub in subs:
+            method(sub)
+
+    def library(module):
+        monkeypatch.setattr(_common, "feature_matrix", lambda table: table.X)
+        if hasattr(module, "standardise"):
+            monkeypatch.setattr(module, "standardise", lambda scaler, X: scaler.transform(X))
+
+    times: dict = {}
+    for _ in range(5):
+        for module, learner in fitted:
+            for key in ("library", "shortcut"):
+                if key == "library":
+                    library(module)
+                start = time.perf_counter()
+                one_pass(module, learner)
+                times.setdefault((type(learner).__name__, key), []).append(time.perf_counter() - start)
+                monkeypatch.undo()
+    benchmark.pedantic(lambda: [one_pass(m, lrn) for m, lrn in fitted], rounds=3, iterations=1)
+    print(f"\nper-situation score, {len(subs)} situations, median of 5 alternated passes (load {os.getloadavg()[0]:.1f}):")
+    for _, name in SCORED:
+        old, new = (np.median(times[(name, k)]) / len(subs) for k in ("library", "shortcut"))
+        print(f"  {name}: library calls {old * 1e6:.0f} us, shortcuts {new * 1e6:.0f} us, {old / new:.2f}x")
+        benchmark.extra_info[f"{name}_library_over_shortcut"] = round(old / new, 2)
