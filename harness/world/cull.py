@@ -172,6 +172,10 @@ def self_segments(Rl, Pl, X, dq, wanted, pair_a, pair_b, ball_local, ball_radius
                 balls[t, l, i] = (Rl[t, l, i, 0] * ball_local[l, 0] + Rl[t, l, i, 1] * ball_local[l, 1]
                                   + Rl[t, l, i, 2] * ball_local[l, 2] + Pl[t, l, i])
     doubtful = np.zeros(NP, dtype=np.bool_)
+    # a sphere pair's clearance at row t + 1, computed for segment t, is the next segment's at its
+    # start: kept (the row it is of, its value) so each is computed once, not twice
+    gap_row = np.full(si.shape[0], -1, dtype=np.int64)
+    gap_val = np.empty(si.shape[0])
     for t in range(T - 1):
         if not wanted[t]:
             for p in range(NP):
@@ -193,8 +197,10 @@ def self_segments(Rl, Pl, X, dq, wanted, pair_a, pair_b, ball_local, ball_radius
             for q in range(pair_start[p], pair_end[p]):
                 i = si[q]
                 j = sj[q]
-                h0 = _sphere_pair_gap(X, t, i, j, bound_ij, q)
+                h0 = gap_val[q] if gap_row[q] == t else _sphere_pair_gap(X, t, i, j, bound_ij, q)
                 h1 = _sphere_pair_gap(X, t + 1, i, j, bound_ij, q)
+                gap_row[q] = t + 1
+                gap_val[q] = h1
                 D = 0.0
                 for k in range(n):
                     D += dq[t, k] * sphere_pair_reach[q, k]
