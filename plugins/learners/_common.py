@@ -21,6 +21,9 @@ from harness.api import FAILED_STATUSES, GoalTable, Learner
 # pandas and scikit-learn are imported where a fit uses them: `harness validate` imports this module
 # (every learner's base) but never fits, and the two cost it 0.4 s and 1.5 s (issue 19 item 2).
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    import pandas as pd
     from sklearn.preprocessing import StandardScaler
 
 
@@ -49,8 +52,14 @@ def failed_mask(table: GoalTable) -> np.ndarray:
     return failed
 
 
-def clean_costs(table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
+def clean_costs(table: GoalTable, failed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Training costs with failed runs replaced, and the rows of usable situations.
+
+    Parameters
+    ----------
+    table : GoalTable
+    failed : (N,) bool, optional
+        ``failed_mask(table)``, when the caller has it already (the oracle needs it too).
 
     Returns
     -------
@@ -62,7 +71,8 @@ def clean_costs(table: GoalTable) -> tuple[np.ndarray, np.ndarray]:
     """
     import pandas as pd
 
-    failed = failed_mask(table)
+    if failed is None:
+        failed = failed_mask(table)
     cost = pd.to_numeric(table.frame["cost"], errors="coerce").to_numpy(dtype=float)
     codes, uniques = situation_codes(table.situation_ids)
     worst = np.full(len(uniques), -np.inf)
@@ -103,15 +113,21 @@ def padded_index(codes: np.ndarray, n_groups: int) -> np.ndarray:
     return index
 
 
-def feature_matrix(table: GoalTable) -> np.ndarray:
-    """``table.X`` bit for bit, in the same (column-major) layout, column by column.
+def column_matrix(frame: pd.DataFrame, columns: Sequence[str]) -> np.ndarray:
+    """``frame.loc[:, columns].to_numpy(dtype=float)`` bit for bit, in the same (column-major)
+    layout, built column by column.
 
-    ``frame.loc[:, columns]`` builds a new frame first (~0.3-0.8 ms); learners take the matrix of
-    every situation they score. The layout matters: numpy's and the BLAS's sums run in a different
-    order over a row-major copy.
+    Selecting the columns builds a new frame first (~0.3-0.8 ms); learners take the matrix of every
+    situation they score. The layout matters: numpy's and the BLAS's sums run in a different order
+    over a row-major copy.
     """
-    frame = table.frame
-    return np.array([frame[c].to_numpy(dtype=float) for c in table.feature_columns]).T
+    columns = list(columns)
+    return np.array([frame[c].to_numpy(dtype=float) for c in columns]).reshape(len(columns), len(frame)).T
+
+
+def feature_matrix(table: GoalTable) -> np.ndarray:
+    """``table.X`` bit for bit (:func:`column_matrix` of the feature columns)."""
+    return column_matrix(table.frame, table.feature_columns)
 
 
 def fit_scaler(X: np.ndarray) -> StandardScaler:

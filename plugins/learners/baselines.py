@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from harness_plugins.learners._common import clean_costs, failed_mask, situation_codes
+from harness_plugins.learners._common import clean_costs, column_matrix, failed_mask, situation_codes
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable, Learner
@@ -152,7 +152,7 @@ class _NearestSituation(Baseline):
         missing = [c for c in self.descriptor_columns_ if c not in rows.frame.columns]
         if missing:
             raise ValueError(f"{type(self).__name__}: descriptor column(s) {missing} missing from the rows")
-        d = rows.frame[list(self.descriptor_columns_)].to_numpy(dtype=float)[0]
+        d = column_matrix(rows.frame, self.descriptor_columns_)[0]
         z = (d - self.descriptor_mean_) / self.descriptor_scale_
         return int(np.argmin(np.sum((self.descriptors_ - z) ** 2, axis=1)))
 
@@ -199,15 +199,17 @@ class NearestNeighbourGoal(_NearestSituation):
         return self
 
     def score(self, rows: GoalTable) -> np.ndarray:
-        k = self.nearest(rows)
+        return self._score_from(rows, self.nearest(rows))
+
+    def _score_from(self, rows: GoalTable, k: int) -> np.ndarray:
         yaw = rows.frame["yaw"].to_numpy(dtype=float)
         distance = np.abs(np.angle(np.exp(1j * (yaw - self.best_yaw_[k]))))
         same = rows.frame["yaw_index"].to_numpy() == self.best_yaw_index_[k]
         return np.where(same, -1.0, distance)  # an exact yaw_index match wins over any angle
 
     def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
-        k = self.nearest(rows)
-        row = _lowest(self.score(rows))
+        k = self.nearest(rows)  # once: the score needs the same neighbour
+        row = _lowest(self._score_from(rows, k))
         return Choice(row=row, note=f"best yaw_index {self.best_yaw_index_[k]} of {self.situations_[k]}")
 
 
@@ -229,8 +231,9 @@ class Oracle(Baseline):
         return self
 
     def score(self, rows: GoalTable) -> np.ndarray:
-        cost, keep = clean_costs(rows)
-        return np.where(keep & ~failed_mask(rows), cost, np.inf)
+        failed = failed_mask(rows)
+        cost, keep = clean_costs(rows, failed)
+        return np.where(keep & ~failed, cost, np.inf)
 
     def choose(self, rows: GoalTable, rng: np.random.Generator) -> Choice:
         return Choice(row=_lowest(self.score(rows)), note="lowest final cost")

@@ -3,9 +3,10 @@
 * The neural net's fit (one flat L-BFGS parameter, gradients filled in place, the final loss without a
   backward pass) against its frozen dc21e00 copy (tests/learners/frozen_neural_net.py): the same
   weights, loss and predictions, byte for byte, at grid points of both variants.
-* The shared shortcuts of _common.py, ``feature_matrix`` (for ``table.X``) and ``standardise`` (for
-  ``StandardScaler.transform``): the same bytes in the same layout, and every learner that uses them
-  fits and scores byte-identically when they are swapped back for the library calls.
+* The shared shortcuts of _common.py, ``feature_matrix``/``column_matrix`` (for ``table.X`` and
+  ``frame.loc[:, columns]``) and ``standardise`` (for ``StandardScaler.transform``): the same bytes in
+  the same layout, and every learner and baseline that uses them fits, scores and chooses
+  byte-identically when they are swapped back for the library calls.
 
 Both sides run in this process, so the comparison holds on any CPU.
 """
@@ -14,8 +15,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from harness_plugins.learners import _common, gaussian_process, ioc, linear, neural_net, ranking, svm
+from harness_plugins.learners import (
+    _common,
+    baselines,
+    gaussian_process,
+    ioc,
+    linear,
+    neural_net,
+    ranking,
+    svm,
+)
 
+from harness.api import GoalTable
 from harness.checks import synthetic_goal_table
 from tests.learners.frozen_neural_net import FrozenNeuralNet
 
@@ -33,7 +44,9 @@ def _fitted_state(learner) -> dict:
     for name, value in vars(learner).items():
         if not name.endswith("_") or name.startswith("_"):
             continue
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and value.dtype == object:  # ids: their bytes are pointers
+            state[name] = value.tolist()
+        elif isinstance(value, np.ndarray):
             state[name] = (value.dtype.str, value.shape, value.tobytes())
         elif isinstance(value, (float, int, np.floating, np.integer)):
             state[name] = np.float64(value).tobytes()
@@ -41,9 +54,12 @@ def _fitted_state(learner) -> dict:
 
 
 def _scores(learner, test) -> list[bytes]:
-    """Scores of every test situation as the pipeline asks for them (outcomes hidden)."""
+    """Scores of every test situation as the pipeline asks for them (outcomes hidden), and of each
+    situation's first goal alone (a one-row matrix, whose layout numpy's matmul may treat apart)."""
     method = getattr(learner, "decision_function", learner.score)
-    return [np.asarray(method(sub.without_outcomes())).tobytes() for _, sub in test.groups()]
+    subs = [sub.without_outcomes() for _, sub in test.groups()]
+    ones = [GoalTable(sub.frame.iloc[:1], sub.feature_columns) for sub in subs]
+    return [np.asarray(method(sub)).tobytes() for sub in subs + ones]
 
 
 NEURAL_NET_POINTS = [
@@ -78,6 +94,22 @@ def test_feature_matrix_is_table_X_bit_for_bit_in_its_layout(linear_tables, outl
         assert new.tobytes() == old.tobytes()
 
 
+def _layout(a: np.ndarray) -> tuple:
+    """The strides that matter: those of axes longer than 1 (numpy ignores the others)."""
+    return tuple(stride if n > 1 else None for n, stride in zip(a.shape, a.strides))
+
+
+def test_column_matrix_handles_no_columns_and_one_row(outlier_tables):
+    table = outlier_tables[1]
+    one_goal = next(iter(table.groups()))[1].frame.iloc[:1].reset_index(drop=True)  # as the pipeline slices
+    for frame in (table.frame, one_goal):
+        for columns in ([], ["desc_0"], table.descriptor_columns):
+            new, old = _common.column_matrix(frame, columns), frame.loc[:, columns].to_numpy(dtype=float)
+            assert (new.shape, new.tobytes()) == (old.shape, old.tobytes())
+            if len(frame) > 1:  # one row: pandas may hand a strided view of its block; see _scores
+                assert new.size == 0 or _layout(new) == _layout(old)
+
+
 def test_standardise_is_the_scalers_transform_bit_for_bit(linear_tables, outlier_tables):
     scaler = _common.fit_scaler(linear_tables[0].X)
     for table in _tables_to_check(linear_tables, outlier_tables):
@@ -107,3 +139,24 @@ def test_learners_fit_and_score_the_same_with_the_library_calls(module, name, po
         monkeypatch.setattr(module, "standardise", lambda scaler, X: scaler.transform(X))
     library = [(_fitted_state(learner := cls(**p).fit(train)), _scores(learner, test)) for p in points]
     assert fast == library
+
+
+@pytest.mark.parametrize("name", ["NearestNeighbour", "NearestNeighbourGoal", "Oracle"])
+def test_baselines_choose_the_same_with_the_library_calls(name, outlier_tables, monkeypatch):
+    train, test = outlier_tables
+    cls = getattr(baselines, name)
+
+    def run():
+        learner = cls().fit(train)
+        choices = []
+        for _, sub in test.groups():
+            rows = sub if learner.needs_outcomes else sub.without_outcomes()
+            choice = learner.choose(rows, np.random.default_rng(0))
+            init = None if choice.init_trajectory is None else choice.init_trajectory.tobytes()
+            score = None if name == "NearestNeighbour" else learner.score(rows).tobytes()
+            choices.append((choice.row, choice.note, init, score))
+        return _fitted_state(learner), choices
+
+    fast = run()
+    monkeypatch.setattr(baselines, "column_matrix", lambda frame, columns: frame.loc[:, list(columns)].to_numpy(dtype=float))
+    assert fast == run()
