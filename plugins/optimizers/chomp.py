@@ -11,6 +11,7 @@ by the plain reference (:mod:`~harness_plugins.optimizers.chomp_reference`).
 from __future__ import annotations
 
 import functools
+import threading
 import time
 
 import numpy as np
@@ -42,8 +43,13 @@ def _obstacle_cost_class(backend: str):
     return ReferenceObstacleCost
 
 
+# The two caches below are per thread (the key holds the thread's id): a field's scratch buffers
+# and a checker's fcl objects are overwritten by every call, and a dask worker may run several
+# runs at once in threads (a cluster's workers with nthreads > 1, or a timed-out run still going on
+# in its thread), which must not share them.
 @functools.lru_cache(maxsize=8)
-def _obstacle_field(backend: str, robot, scene, collision_clearance, include_target, approach_fraction):
+def _obstacle_field(backend: str, robot, scene, collision_clearance, include_target, approach_fraction,
+                    thread: int):
     # one situation's goals share it: building it (~15 us) and its first call's fresh ~300 kB of
     # scratch pages cost more per run than reusing them
     return _obstacle_cost_class(backend)(robot, scene, collision_clearance, include_target,
@@ -51,11 +57,16 @@ def _obstacle_field(backend: str, robot, scene, collision_clearance, include_tar
 
 
 @functools.lru_cache(maxsize=8)
-def _collision_checker(robot, scene):
+def _shared_checker(robot, scene, thread: int):
     # one situation's goals share robot and scene; building the fcl hulls is the expensive part
     from harness.world.collision import CollisionChecker
 
     return CollisionChecker(robot, scene)
+
+
+def _collision_checker(robot, scene):
+    """This thread's collision checker of ``robot`` in ``scene`` (built at its first use)."""
+    return _shared_checker(robot, scene, threading.get_ident())
 
 
 class Chomp(Optimizer):
@@ -219,12 +230,12 @@ class Chomp(Optimizer):
 
     def obstacle_field(self, problem: Problem):
         """``field(xi) -> (f_obs, grad)`` for the problem's robot and scene, shared by every run
-        with the same robot, scene and obstacle parameters (a field holds no state between calls
-        but its scratch buffers, which it overwrites before reading)."""
+        with the same robot, scene and obstacle parameters in this thread (a field holds no state
+        between calls but its scratch buffers, which it overwrites before reading)."""
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; choose from {sorted(BACKENDS)}")
         return _obstacle_field(self.backend, problem.robot, problem.scene, self.collision_clearance,
-                               self.include_target, self.target_approach_fraction)
+                               self.include_target, self.target_approach_fraction, threading.get_ident())
 
     def _step(self, problem: Problem, metric: SmoothnessMetric) -> tuple[Step, object]:
         return chomp_step, None
