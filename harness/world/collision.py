@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import threading
 
 import fcl
 import numpy as np
@@ -166,12 +167,17 @@ class RobotGeometry:
             self.objects[k].setTransform(fcl.Transform(R[k], P[k]))
 
 
-@functools.lru_cache(maxsize=8)
 def robot_geometry(robot) -> RobotGeometry:
-    """The robot's :class:`RobotGeometry`, built once per robot and process: its fcl hulls take
+    """The robot's :class:`RobotGeometry`, built once per robot and thread: its fcl hulls take
     ~5 ms to build (``fcl.Convex``, ~0.5-0.9 ms a link), a checker is built per scene, and the
-    shared objects are safe to share because every query poses the links it tests first
-    (:meth:`RobotGeometry.place`, ``setTransform``)."""
+    shared objects are safe to share within a thread because every query poses the links it tests
+    first (:meth:`RobotGeometry.place`, ``setTransform``); two threads (a dask worker running runs
+    side by side) would pose each other's links between posing and testing, so each has its own."""
+    return _robot_geometry(robot, threading.get_ident())
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_geometry(robot, thread: int) -> RobotGeometry:
     return RobotGeometry(robot)
 
 

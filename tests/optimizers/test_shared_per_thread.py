@@ -39,3 +39,14 @@ def test_another_thread_gets_its_own():
     worker.join()
     assert there[0][0] is not here[0] and there[0][1] is not here[1]
     assert type(there[0][0]) is type(here[0])
+
+
+def test_the_checkers_link_hulls_are_per_thread_too():
+    # the checkers of one robot share its posed fcl hulls (RobotGeometry): per thread, or one
+    # thread's query could test the links another thread just posed
+    here = _shared_objects()[1].geometry
+    there: list = []
+    worker = threading.Thread(target=lambda: there.append(_shared_objects()[1].geometry))
+    worker.start()
+    worker.join()
+    assert there[0] is not here and _shared_objects()[1].geometry is here
