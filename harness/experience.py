@@ -231,7 +231,7 @@ def _world(spec: RunSpec) -> tuple:
         robot = load_robot(situation.robot)
         hit = (situation, robot, situation.scene(), grasp_region_for(situation, spec.grasp_height, robot))
         if len(_WORLDS) >= _MAX_WORLDS:
-            _WORLDS.pop(next(iter(_WORLDS)))
+            _WORLDS.pop(next(iter(_WORLDS)), None)  # another thread may have evicted it first
         _WORLDS[cache_key] = hit
     return hit
 

@@ -13,6 +13,7 @@ also exported as plain arrays (:class:`KinematicChain`) for compiled kernels.
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,7 +82,7 @@ class Robot:
             self.model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
             for extra in spec.get("extra_frames") or []:
                 self._add_frame(extra, source)
-            self.data = self.model.createData()
+            self._per_thread = threading.local()   # each thread's pinocchio Data: see `data`
             self.n_dof: int = self.model.nq
             if self.model.nv != self.n_dof:
                 raise BadInputError(f"{source}: only revolute/prismatic joints are supported")
@@ -127,6 +128,29 @@ class Robot:
         self._soff = self.chain.sphere_offset
 
     # ------------------------------------------------------------------ construction helpers
+    @property
+    def data(self) -> pin.Data:
+        """This thread's pinocchio ``Data`` of :attr:`model`.
+
+        Every kinematics call writes into it (and a frame placement or Jacobian read after
+        ``computeJointJacobians`` depends on what the last call wrote), so threads sharing the
+        process's one robot (a dask worker running runs side by side) each get their own.
+        """
+        try:
+            return self._per_thread.data
+        except AttributeError:
+            self._per_thread.data = self.model.createData()
+            return self._per_thread.data
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_per_thread")   # a thread-local does not pickle; it is rebuilt empty
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._per_thread = threading.local()
+
     def _add_frame(self, extra: dict, source: str) -> None:
         """A fixed frame the URDF lacks (e.g. the grasp point of an arm shipped without a hand):
         ``{name, parent: <link>, xyz: [..], rpy: [..]}``."""
