@@ -7,7 +7,7 @@ experiment from a cold cache in 60 s; measured here, never asserted in tests).
 * the neural net's fit against its frozen dc21e00 copy (tests/learners/frozen_neural_net.py), alternated
   in one process at grid points of both variants, new/frozen printed (issue 19; the same weights, tested);
 * every learner's per-situation score (as the validation search and the test choices call it) with
-  _common's shortcuts against the library calls they replace (``table.X``, ``StandardScaler.transform``),
+  the shortcuts against the library calls they replace (pandas' column selection, ``StandardScaler.transform``),
   alternated in one process, library/shortcut printed;
 * the neural net's data-efficient validation search (3 x 3 x 5 = 45 fits), as the pipeline runs it.
 
@@ -19,10 +19,11 @@ import time
 
 import numpy as np
 import pytest
-from harness_plugins.learners import _common, gaussian_process, ioc, linear, neural_net, ranking, svm
+from harness_plugins.learners import gaussian_process, ioc, linear, neural_net, ranking, svm
 from harness_plugins.learners.gaussian_process import GaussianProcess
 from harness_plugins.learners.neural_net import NeuralNet
 
+from harness.api import GoalTable
 from harness.checks import synthetic_goal_table
 from harness.evaluation import evaluate_method
 from harness.executors import make_executor
@@ -118,8 +119,8 @@ SCORED = [(svm, "SvmLearner"), (ioc, "IocLearner"), (ranking, "RankingLearner"),
 
 def test_scoring_shortcuts_against_library_calls(benchmark, tables, monkeypatch):
     """Per-situation scores of every learner over the test split's situations (outcomes hidden), with
-    ``_common.feature_matrix``/``standardise`` and with ``table.X``/``StandardScaler.transform``
-    swapped back in, alternated; the benchmark times one shortcut pass over all learners."""
+    ``GoalTable.matrix`` and ``_common.standardise`` and with pandas' column selection and
+    ``StandardScaler.transform`` swapped back in, alternated; the benchmark times one shortcut pass over all learners."""
     train, _, test = tables
     subs = [sub.without_outcomes() for _, sub in test.groups()]
     fitted = [(module, getattr(module, name)().fit(train)) for module, name in SCORED]
@@ -130,7 +131,8 @@ def test_scoring_shortcuts_against_library_calls(benchmark, tables, monkeypatch)
             method(sub)
 
     def library(module):
-        monkeypatch.setattr(_common, "feature_matrix", lambda table: table.X)
+        monkeypatch.setattr(GoalTable, "matrix",
+                            lambda table, columns: table.frame.loc[:, list(columns)].to_numpy(dtype=float))
         if hasattr(module, "standardise"):
             monkeypatch.setattr(module, "standardise", lambda scaler, X: scaler.transform(X))
 

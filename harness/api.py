@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -322,7 +322,20 @@ class GoalTable:
 
     @property
     def X(self) -> np.ndarray:
-        return self.frame.loc[:, list(self.feature_columns)].to_numpy(dtype=float)
+        """The feature matrix (rows, ``feature_columns``): :meth:`matrix` of the feature columns."""
+        return self.matrix(self.feature_columns)
+
+    def matrix(self, columns: Sequence[str]) -> np.ndarray:
+        """The float64 matrix (rows, ``columns``) of any of the frame's columns, column-major.
+
+        ``frame.loc[:, columns].to_numpy(dtype=float)`` bit for bit and in its layout, built column
+        by column: selecting the columns builds a new frame first (~0.3-0.8 ms), and learners take
+        the matrix of every situation they score. The layout is kept because numpy's and the BLAS's
+        sums run in another order over a row-major copy.
+        """
+        columns = list(columns)
+        frame = self.frame
+        return np.array([frame[c].to_numpy(dtype=float) for c in columns]).reshape(len(columns), len(frame)).T
 
     @property
     def cost(self) -> np.ndarray:

@@ -113,23 +113,6 @@ def padded_index(codes: np.ndarray, n_groups: int) -> np.ndarray:
     return index
 
 
-def column_matrix(frame: pd.DataFrame, columns: Sequence[str]) -> np.ndarray:
-    """``frame.loc[:, columns].to_numpy(dtype=float)`` bit for bit, in the same (column-major)
-    layout, built column by column.
-
-    Selecting the columns builds a new frame first (~0.3-0.8 ms); learners take the matrix of every
-    situation they score. The layout matters: numpy's and the BLAS's sums run in a different order
-    over a row-major copy.
-    """
-    columns = list(columns)
-    return np.array([frame[c].to_numpy(dtype=float) for c in columns]).reshape(len(columns), len(frame)).T
-
-
-def feature_matrix(table: GoalTable) -> np.ndarray:
-    """``table.X`` bit for bit (:func:`column_matrix` of the feature columns)."""
-    return column_matrix(table.frame, table.feature_columns)
-
-
 def fit_scaler(X: np.ndarray) -> StandardScaler:
     """Standardise with training statistics; a constant column is only centred."""
     from sklearn.preprocessing import StandardScaler
@@ -177,7 +160,7 @@ class GoalLearner(Learner):
         return self._checked_X(table)
 
     def _checked_X(self, table: GoalTable) -> np.ndarray:
-        X = feature_matrix(table)
+        X = table.X  # a situation offered to a whole grid caches its matrix (harness.evaluation)
         if not np.isfinite(X).all():
             bad = [c for c, ok in zip(table.feature_columns, np.isfinite(X).all(axis=0)) if not ok]
             raise ValueError(f"{type(self).__name__}: non-finite values in feature column(s) {bad}")

@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from harness_plugins.learners._common import clean_costs, column_matrix, failed_mask, situation_codes
+from harness_plugins.learners._common import clean_costs, failed_mask, situation_codes
 
 from harness import hookimpl
 from harness.api import Choice, GoalTable, Learner
@@ -152,7 +152,7 @@ class _NearestSituation(Baseline):
         missing = [c for c in self.descriptor_columns_ if c not in rows.frame.columns]
         if missing:
             raise ValueError(f"{type(self).__name__}: descriptor column(s) {missing} missing from the rows")
-        d = column_matrix(rows.frame, self.descriptor_columns_)[0]
+        d = rows.matrix(self.descriptor_columns_)[0]
         z = (d - self.descriptor_mean_) / self.descriptor_scale_
         return int(np.argmin(np.sum((self.descriptors_ - z) ** 2, axis=1)))
 

@@ -3,10 +3,10 @@
 * The neural net's fit (one flat L-BFGS parameter, gradients filled in place, the final loss without a
   backward pass) against its frozen dc21e00 copy (tests/learners/frozen_neural_net.py): the same
   weights, loss and predictions, byte for byte, at grid points of both variants.
-* The shared shortcuts of _common.py, ``feature_matrix``/``column_matrix`` (for ``table.X`` and
-  ``frame.loc[:, columns]``) and ``standardise`` (for ``StandardScaler.transform``): the same bytes in
-  the same layout, and every learner and baseline that uses them fits, scores and chooses
-  byte-identically when they are swapped back for the library calls.
+* The shortcuts: :meth:`GoalTable.matrix` (``table.X`` and the baselines' descriptor rows, column by
+  column instead of ``frame.loc[:, columns].to_numpy(dtype=float)``) and _common's ``standardise``
+  (for ``StandardScaler.transform``): the same bytes in the same layout, and every learner and
+  baseline fits, scores and chooses byte-identically when they are swapped back for the library calls.
 
 Both sides run in this process, so the comparison holds on any CPU.
 """
@@ -87,9 +87,14 @@ def _tables_to_check(linear_tables, outlier_tables):
     return [linear_tables[0], train, test, sub, sub.without_outcomes(), train.without_outcomes()]
 
 
-def test_feature_matrix_is_table_X_bit_for_bit_in_its_layout(linear_tables, outlier_tables):
+def _library_matrix(table: GoalTable, columns) -> np.ndarray:
+    """What GoalTable.matrix replaced: pandas' column selection."""
+    return table.frame.loc[:, list(columns)].to_numpy(dtype=float)
+
+
+def test_table_X_is_pandas_selection_bit_for_bit_in_its_layout(linear_tables, outlier_tables):
     for table in _tables_to_check(linear_tables, outlier_tables):
-        new, old = _common.feature_matrix(table), table.X
+        new, old = table.X, _library_matrix(table, table.feature_columns)
         assert (new.dtype, new.shape, new.strides) == (old.dtype, old.shape, old.strides)
         assert new.tobytes() == old.tobytes()
 
@@ -99,12 +104,13 @@ def _layout(a: np.ndarray) -> tuple:
     return tuple(stride if n > 1 else None for n, stride in zip(a.shape, a.strides))
 
 
-def test_column_matrix_handles_no_columns_and_one_row(outlier_tables):
+def test_matrix_handles_no_columns_and_one_row(outlier_tables):
     table = outlier_tables[1]
     one_goal = next(iter(table.groups()))[1].frame.iloc[:1].reset_index(drop=True)  # as the pipeline slices
     for frame in (table.frame, one_goal):
         for columns in ([], ["desc_0"], table.descriptor_columns):
-            new, old = _common.column_matrix(frame, columns), frame.loc[:, columns].to_numpy(dtype=float)
+            table_of = GoalTable(frame, tuple(table.feature_columns))
+            new, old = table_of.matrix(columns), frame.loc[:, columns].to_numpy(dtype=float)
             assert (new.shape, new.tobytes()) == (old.shape, old.tobytes())
             if len(frame) > 1:  # one row: pandas may hand a strided view of its block; see _scores
                 assert new.size == 0 or _layout(new) == _layout(old)
@@ -134,7 +140,7 @@ def test_learners_fit_and_score_the_same_with_the_library_calls(module, name, po
     train, test = outlier_tables
     cls = getattr(module, name)
     fast = [(_fitted_state(learner := cls(**p).fit(train)), _scores(learner, test)) for p in points]
-    monkeypatch.setattr(_common, "feature_matrix", lambda table: table.X)
+    monkeypatch.setattr(GoalTable, "matrix", _library_matrix)
     if hasattr(module, "standardise"):
         monkeypatch.setattr(module, "standardise", lambda scaler, X: scaler.transform(X))
     library = [(_fitted_state(learner := cls(**p).fit(train)), _scores(learner, test)) for p in points]
@@ -158,5 +164,5 @@ def test_baselines_choose_the_same_with_the_library_calls(name, outlier_tables, 
         return _fitted_state(learner), choices
 
     fast = run()
-    monkeypatch.setattr(baselines, "column_matrix", lambda frame, columns: frame.loc[:, list(columns)].to_numpy(dtype=float))
+    monkeypatch.setattr(GoalTable, "matrix", _library_matrix)
     assert fast == run()
