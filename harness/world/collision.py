@@ -29,6 +29,7 @@ import numpy as np
 
 from harness.world import cull
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, in_approach
+from harness.world.kernels import read_only
 from harness.world.meshes import link_hulls
 from harness.world.scene import Box, Cylinder, Scene, box_sdf, cylinder_sdf
 
@@ -181,13 +182,6 @@ def _robot_geometry(robot, thread: int) -> RobotGeometry:
     return RobotGeometry(robot)
 
 
-def _read_only(a, dtype=np.float64) -> np.ndarray:
-    """A C-contiguous read-only copy: shared between checkers safely, and one numba type."""
-    out = np.array(a, dtype=dtype, order="C")
-    out.setflags(write=False)
-    return out
-
-
 def _primitive_object(p: Box | Cylinder, rotation: np.ndarray | None = None) -> fcl.CollisionObject:
     """The fcl object of a scene primitive; ``rotation``: its ``p.rotation`` if already at hand."""
     geom = fcl.Box(*p.size) if isinstance(p, Box) else fcl.Cylinder(p.radius, p.height)
@@ -240,14 +234,14 @@ def _pair_tables(g: RobotGeometry, pairs: tuple | None) -> dict:
         if isinstance(v, np.ndarray):
             v.setflags(write=False)
     # the compiled broad phase's robot arguments (harness.world.cull), one dtype and layout each
-    f, i = _read_only, lambda a: _read_only(a, np.int64)
+    f, i = read_only, lambda a: read_only(a, np.int64)
     t["_k_pairs"] = (i(t["_pair_index"][:, 0]), i(t["_pair_index"][:, 1]), f(g.link_ball_local),
                      f(g.link_ball_radius))
     t["_k_sphere_pairs"] = (i(t["_pair_start"]), i(t["_pair_end"]), i(t["_si"]), i(t["_sj"]), f(t["_bound_ij"]))
     t["_k_reach"] = (f(t["_ball_pair_reach"]), f(t["_sphere_pair_reach"]), f(t["_pair_joints"]),
                      f(g.motion_bound + g.sphere_bound[None, :]))
-    t["_k_allowed_links"] = _read_only(g.allowed_links, np.bool_)
-    t["_k_allowed_spheres"] = _read_only(g.allowed_links[g.sphere_link], np.bool_)
+    t["_k_allowed_links"] = read_only(g.allowed_links, np.bool_)
+    t["_k_allowed_spheres"] = read_only(g.allowed_links[g.sphere_link], np.bool_)
     t["_k_bound"], t["_k_motion"] = f(g.sphere_bound), f(g.motion_bound)
     return t
 
@@ -311,10 +305,10 @@ class CollisionChecker:
         # array the kernels get here and like the obstacle kernel's (chomp_kernel.kernel_arguments):
         # one numba type, so the SDF helpers of harness.world.kernels compile once for both
         a, b = self._box_arrays, self._cyl_arrays
-        self._k_scene = tuple(map(_read_only, (
+        self._k_scene = tuple(map(read_only, (
             a.box_rotation, a.box_position, a.box_half, np.linalg.norm(a.box_half, axis=1), b.cyl_rotation,
             b.cyl_position, b.cyl_radius, b.cyl_half_height, np.hypot(b.cyl_radius, b.cyl_half_height))))
-        self._k_prim_of = _read_only(self._prim_order, np.int64)
+        self._k_prim_of = read_only(self._prim_order, np.int64)
         self._k_target_row = int(np.nonzero(self._prim_order == self._target)[0][0])
 
     # --------------------------------------------------------------------- broad phase

@@ -44,6 +44,18 @@ import numpy as np
 from numba import njit
 
 
+def read_only(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as the arrays every kernel here receives: a C-contiguous, read-only copy of ``dtype``.
+
+    One array type for every caller (the obstacle kernel, the collision check, the features), so
+    each function compiles once (``tests/world/test_kernel_types.py``), and safe to share between
+    checkers and runs, since nobody can write it.
+    """
+    out = np.array(a, dtype=dtype, order="C")
+    out.setflags(write=False)
+    return out
+
+
 def _file_hash(path: str) -> str:
     import hashlib
 

@@ -25,6 +25,7 @@ from harness.world.kernels import (
     cache_depends_on,
     cylinder_sdf,
     forward_kinematics,
+    read_only,
     sphere_center,
 )
 
@@ -101,12 +102,9 @@ def sphere_distances(chain, arrays, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     sdf = np.empty((N, S))
     f = np.ascontiguousarray
 
-    def r(a, shape):
-        # the scene read-only, as the obstacle kernel and the collision check pass it: one numba
-        # type, so the SDF helpers of harness.world.kernels compile once for all three callers
-        out = np.array(a, dtype=float, order="C").reshape(shape)
-        out.setflags(write=False)
-        return out
+    # the scene read-only, as the obstacle kernel and the collision check pass it: one numba type,
+    # so the SDF helpers of harness.world.kernels compile once for all three callers
+    r = lambda a, shape: read_only(np.reshape(a, shape))  # noqa: E731
 
     _kernel(q, f(chain.parent, dtype=np.int64), f(chain.placement, dtype=float), f(chain.axis, dtype=float),
             f(chain.sphere_joint, dtype=np.int64), f(chain.sphere_offset, dtype=float),

@@ -48,7 +48,7 @@ from numba import njit
 
 from harness.world import kernels as _kernels
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
-from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf
+from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf, read_only
 
 
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
@@ -433,23 +433,17 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
     # Scene.arrays packs (table, target, *obstacles): the target is the first cylinder
     target_cyl = 0 if include_target else -1
     return (
-        *chain_arguments(robot), _read_only(chain.sphere_joint, np.int64),
-        *map(_read_only, (
+        *chain_arguments(robot), read_only(chain.sphere_joint, np.int64),
+        *map(read_only, (
             chain.sphere_offset, chain.sphere_radius, *sphere_groups(chain),
             arr.box_rotation, arr.box_position, arr.box_half, np.linalg.norm(arr.box_half, axis=1),
             arr.cyl_rotation, arr.cyl_position, arr.cyl_radius, arr.cyl_half_height,
             np.hypot(arr.cyl_radius, arr.cyl_half_height),
         )),
         float(collision_clearance),
-        int(target_cyl), _read_only(allowed_sphere_mask(robot), np.bool_),
+        int(target_cyl), read_only(allowed_sphere_mask(robot), np.bool_),
         float(check_approach_fraction(approach_fraction)),
     )
-
-
-def _read_only(a, dtype=np.float64) -> np.ndarray:
-    out = np.array(a, dtype=dtype, order="C")
-    out.setflags(write=False)
-    return out
 
 
 @functools.lru_cache(maxsize=8)
@@ -459,7 +453,7 @@ def chain_arguments(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     chain = robot.chain
     if np.any(chain.parent >= np.arange(len(chain.parent))):
         raise ValueError("the kernel needs joints ordered so that every parent precedes its children")
-    return _read_only(chain.parent, np.int64), _read_only(chain.placement), _read_only(chain.axis)
+    return read_only(chain.parent, np.int64), read_only(chain.placement), read_only(chain.axis)
 
 
 class FastObstacleCost:
