@@ -238,8 +238,8 @@ class YawFlips:
     poses : dict
         ``{flip: (R, p)}``, the yaw's :func:`grasp_poses`.
     hands : dict, optional
-        The yaw's :func:`hand_placements`; without it each orientation's reach and broad phase
-        are worked out when first asked for (the same answers).
+        The yaw's :func:`hand_placements` (a goal set works them out for all its yaws at once);
+        without it they are worked out for this yaw when IK first asks (the same answers).
     """
 
     def __init__(self, robot, region: GraspRegion, checker: CollisionChecker,
@@ -250,15 +250,11 @@ class YawFlips:
 
     def _test(self, flip: bool) -> list[str] | None:
         if flip not in self._hit:
-            if self._hands is not None:     # reach and broad phase already worked out (hand_placements)
-                hand = self._hands.get(flip)
-                self._hit[flip] = None if hand is None else self.checker.links_colliding_objects(
-                    hand[0], allow_target_contact=True, candidates=hand[1])
-            else:
-                geo = _grasp_geometry(self.robot, self.region.frame)
-                R, p = self.poses[flip]
-                self._hit[flip] = (self.checker.links_colliding_objects(geo.link_poses(R, p), allow_target_contact=True)
-                                   if geo.within_reach(R, p) else None)
+            if self._hands is None:
+                self._hands = hand_placements(self.robot, self.region, self.checker, [self.poses])[0]
+            hand = self._hands.get(flip)     # None: the wrist is beyond the arm's reach
+            self._hit[flip] = None if hand is None else self.checker.links_colliding_objects(
+                hand[0], allow_target_contact=True, candidates=hand[1])
         return self._hit[flip]
 
     def admissible(self, flip: bool) -> bool:

@@ -103,3 +103,28 @@ def test_stacked_link_poses_are_the_one_at_a_time_ones(robot):
         for link in want:
             assert all(np.ascontiguousarray(a).tobytes() == np.ascontiguousarray(b).tobytes()
                        for a, b in zip(got[link], want[link]))
+
+
+def test_a_yaws_flips_without_the_goal_sets_placements_work_them_out_alike(robot):
+    # YawFlips asked alone (admissible_flips) works out its yaw's hand placements itself: the same
+    # verdicts and reasons as with those build_goal_set hands it for all yaws at once
+    from harness.world.goalset import (
+        YawFlips,
+        admissible_flips,
+        grasp_poses,
+        grasp_region_for,
+        hand_placements,
+        yaw_samples,
+    )
+
+    ruled_out = 0
+    for scene in SCENES:
+        checker = CollisionChecker(robot, scene)
+        region = grasp_region_for(scene, 0.0, robot)
+        poses = grasp_poses(region, yaw_samples(16))
+        for yaw_poses, hands in zip(poses, hand_placements(robot, region, checker, poses)):
+            given = YawFlips(robot, region, checker, yaw_poses, hands)
+            alone = admissible_flips(robot, region, checker, yaw_poses)
+            assert alone == ([f for f in (False, True) if given.admissible(f)], given.reason())
+            ruled_out += len(alone[0]) < 2
+    assert ruled_out
