@@ -172,17 +172,46 @@ def _effective_params(optimizer: Any, given: dict) -> dict:
         return dict(given)
 
 
-def make_spec(situation, goal, grasp_height: float, optimizer_name: str, optimizer_params: dict,
-              plugins, init: np.ndarray | None = None) -> RunSpec:
-    """The spec of the run of ``optimizer_name`` on ``situation`` towards ``goal``.
+@dataclass(frozen=True)
+class OptimizerIdentity:
+    """What a run key records of its optimizer: the plugin's name and origin, its version, and all
+    its parameters, defaults included (:func:`optimizer_identity`)."""
 
-    ``plugins`` is the driver's :class:`~harness.plugins.PluginManager` (the optimizer's version
-    and default parameters go into the key); ``init`` an optional (T', n) initial trajectory.
+    name: str
+    given: dict      # the parameters it was built with
+    origin: str
+    version: str
+    params: dict     # all of them, defaults included
+
+
+def optimizer_identity(plugins, optimizer_name: str, optimizer_params: dict) -> OptimizerIdentity:
+    """Look the optimizer up and build it once to read its version and effective parameters.
+
+    The same for every spec of a suite, so a caller making many specs computes it once and passes
+    it to :func:`make_spec`: the lookup and scikit-learn's ``get_params`` cost ~0.5 ms, which the
+    driver paid for each of fig9_main's 7,381 runs while the workers waited.
     """
     entry = plugins.get("optimizers", optimizer_name)
     optimizer = entry.factory(**optimizer_params)
-    version = optimizer_version(optimizer)
-    params = _effective_params(optimizer, optimizer_params)
+    return OptimizerIdentity(optimizer_name, dict(optimizer_params), entry.origin, optimizer_version(optimizer),
+                             _effective_params(optimizer, optimizer_params))
+
+
+def make_spec(situation, goal, grasp_height: float, optimizer_name: str, optimizer_params: dict,
+              plugins, init: np.ndarray | None = None, identity: OptimizerIdentity | None = None) -> RunSpec:
+    """The spec of the run of ``optimizer_name`` on ``situation`` towards ``goal``.
+
+    ``plugins`` is the driver's :class:`~harness.plugins.PluginManager` (the optimizer's version
+    and default parameters go into the key); ``init`` an optional (T', n) initial trajectory;
+    ``identity`` the :func:`optimizer_identity` of ``optimizer_name`` and ``optimizer_params``, if
+    the caller has it (else it is computed here).
+    """
+    if identity is None:
+        identity = optimizer_identity(plugins, optimizer_name, optimizer_params)
+    elif identity.name != optimizer_name or identity.given != dict(optimizer_params):
+        raise ValueError(f"make_spec: the identity given is that of {identity.name!r} with {identity.given}, "
+                         f"not of {optimizer_name!r} with {dict(optimizer_params)}")
+    version, params = identity.version, identity.params
     init_arr = None if init is None else np.array(init, dtype=float, copy=True)
     situation_key = situation.key()
     goal_q = tuple(float(x) for x in np.asarray(goal.q, dtype=float).ravel())
@@ -192,7 +221,7 @@ def make_spec(situation, goal, grasp_height: float, optimizer_name: str, optimiz
         key=key, situation=situation.to_dict(), situation_id=situation.situation_id, split=situation.split,
         yaw_index=int(goal.yaw_index), yaw=float(goal.yaw), goal_q=goal_q, grasp_height=float(grasp_height),
         optimizer=optimizer_name, optimizer_params=dict(optimizer_params), init=init_arr,
-        situation_key=situation_key, optimizer_version=version, optimizer_origin=entry.origin,
+        situation_key=situation_key, optimizer_version=version, optimizer_origin=identity.origin,
     )
 
 

@@ -86,14 +86,15 @@ def measure_noise_floor(runs: pd.DataFrame, worlds: dict, suite, opt_params: dic
                         seed: int = 0) -> dict:
     """Re-solve the sampled pairs (through ``store`` and ``executor``) and summarise the change."""
     from harness.api import FAILED_STATUSES
-    from harness.experience import build_experience, make_spec
+    from harness.experience import build_experience, make_spec, optimizer_identity
 
     pairs = sample_pairs(runs, worlds, n_waypoints, n_pairs, amplitude, seed)
     if not pairs:
         return summarize(np.zeros(0), np.zeros(0), amplitude)
     grasp_height = suite.task.goal_set.grasp_height
-    specs = [make_spec(p.situation, p.goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=p.init)
-             for p in pairs]
+    identity = optimizer_identity(plugins, suite.optimizer.plugin, opt_params)
+    specs = [make_spec(p.situation, p.goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=p.init,
+                       identity=identity) for p in pairs]
     rows, _ = build_experience(specs, store, executor, progress=False, timeout_s=suite.execution.timeout_s,
                                retries=suite.execution.retries)
     by_key = rows.set_index("run_key")

@@ -204,7 +204,7 @@ def _stack(frames: list[pd.DataFrame]) -> pd.DataFrame:
 def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fresh: bool, plugins,
                opt_params: dict, feature_plugins, method_factories, stage, shard=None, warm=None) -> _Replication:
     """Situations -> goal sets -> experience -> features -> methods for one replication's suite."""
-    from harness.experience import build_experience, make_spec
+    from harness.experience import build_experience, make_spec, optimizer_identity
     from harness.features import build_feature_table
 
     tag = f"[replication {replication}] " if replication else ""
@@ -216,8 +216,9 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
     if redrawn:
         log.info("%s%d situations were redrawn for having fewer than %d goals", tag, redrawn,
                  suite.task.goal_set.min_goals)
+    identity = optimizer_identity(plugins, suite.optimizer.plugin, opt_params)  # once, not per run
     specs = [
-        make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins)
+        make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, identity=identity)
         for split in worlds for w in worlds[split] for goal in w.goal_set.goals
     ]
     if shard is not None:
@@ -333,17 +334,19 @@ def _fit_executor(executor):
 
 def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor):
     """Run the optimizer in a test situation from a given trajectory (nearest-neighbour baseline)."""
-    from harness.experience import build_experience, make_spec
+    from harness.experience import build_experience, make_spec, optimizer_identity
 
     by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
     grasp_height = suite.task.goal_set.grasp_height
+    identity = optimizer_identity(plugins, suite.optimizer.plugin, opt_params)
 
     def run(situation_id: str, init: np.ndarray) -> dict:
         w = by_id[situation_id]
         init = np.asarray(init, dtype=float)
         # the goal nearest the trajectory's end seeds the goal configuration of the problem
         goal = min(w.goal_set.goals, key=lambda g: float(np.linalg.norm(np.asarray(g.q) - init[-1])))
-        spec = make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=init)
+        spec = make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=init,
+                         identity=identity)
         rows, _ = build_experience([spec], store, executor, progress=False,
                                    timeout_s=suite.execution.timeout_s, retries=suite.execution.retries)
         row = rows.iloc[0]

@@ -65,6 +65,7 @@ class PluginManager:
         self.pm = pluggy.PluginManager("harness")
         self.pm.add_hookspecs(hookspecs)
         self._seen: set[tuple[str, str]] = set()  # (distribution, entry-point name) already handled
+        self._resolved: set[tuple[str, str]] = set()  # (kind, name) a lazy lookup has imported for
         self._index: _EntryPointIndex | None = None
 
     # -- discovery -------------------------------------------------------------------------
@@ -107,13 +108,16 @@ class PluginManager:
         scan. If it is still missing (a declaration out of date, a typo), everything is imported,
         so the answer and the "did you mean" hint are those of a full scan.
         """
-        if not self.lazy or self.complete:
+        if not self.lazy or self.complete or (kind, name) in self._resolved:
             return
         index = self._entry_points()
         for ep in index.undeclared + index.providers.get((kind, name), ()):
             self._load_entry_point(ep)
         if name not in self.registry[kind]:
             self.load_entry_points()
+        # a second lookup would import nothing new, only ask every candidate's distribution its
+        # name again (a metadata read, ~0.6 ms each, once per run spec before this)
+        self._resolved.add((kind, name))
 
     def register_module(self, module: ModuleType | object, name: str, origin: str | None = None) -> None:
         """Register a plugin module (or object with hookimpls) and collect its registrations."""

@@ -118,15 +118,27 @@ def _run_line(row: Mapping[str, Any]) -> str:
     return "".join(f"{v}; " for v in values)  # every value is followed by "; " (run_measurement)
 
 
-def _progress_line(row: Mapping[str, Any], histories: Mapping[str, Sequence[float]]) -> str:
-    history = histories.get(str(row.get("run_key") or ""))
+def _progress_line(row: Mapping[str, Any], histories: Mapping[str, Sequence[float]],
+                   made: dict[tuple[str, float], str] | None = None) -> str:
+    """The run's cost per iteration as OMPL progress points; ``made`` keeps the lines already
+    written by run and wall time (the methods that chose the same goal chose the same run: in
+    fig9_main each line was formatted ~5 times, a million numbers, a second of the driver's time)."""
+    key = str(row.get("run_key") or "")
+    history = histories.get(key)
     wall = _finite(row.get("run_wall_s"))
     if bool(row["excluded"]) or history is None or len(history) == 0 or wall is None:
         return ""
+    if made is not None and (key, wall) in made:
+        return made[(key, wall)]
     n = len(history)
     # progress rows are keyed by (run, time) in OMPL's database: times must be distinct
     times = np.linspace(0.0, wall, n) if n > 1 else np.array([wall])
-    return "".join(f"{_real(float(t))},{i},{_real(float(c))},;" for i, (t, c) in enumerate(zip(times, history)))
+    # repr of a Python float is _real's text for every float, nan and the infinities included
+    line = "".join(f"{t!r},{i},{c!r},;" for i, (t, c) in
+                   enumerate(zip(times.tolist(), np.asarray(history, dtype=float).tolist())))
+    if made is not None:
+        made[(key, wall)] = line
+    return line
 
 
 def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence[str], seed: int,
@@ -156,6 +168,7 @@ def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence
     lines.append(f"{_real(total)} seconds spent to collect the data")
     lines += ["1 enum types", STATUS_ENUM]
     lines.append(f"{len(result.methods)} planners")
+    made: dict[tuple[str, float], str] = {}
     for m in result.methods:
         common = [f"variant = {m.variant or 'none'}",
                   f"hyperparameters = {json.dumps(m.hyperparameters, sort_keys=True, default=str)}",
@@ -170,7 +183,7 @@ def experiment_log(result: ExperimentResult, *, suite_name: str, setup: Sequence
             lines.append(f"{len(PROGRESS_PROPERTIES)} progress properties for each run")
             lines += [f"{name} {kind}" for name, kind in PROGRESS_PROPERTIES]
             lines.append(f"{len(records)} runs")
-            lines += [_progress_line(row, cost_histories) for row in records]
+            lines += [_progress_line(row, cost_histories, made) for row in records]
         lines.append(".")
     return "\n".join(lines) + "\n"
 

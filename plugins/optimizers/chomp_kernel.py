@@ -425,17 +425,16 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
                      approach_fraction: float = DEFAULT_APPROACH_FRACTION) -> tuple:
     """The arguments of :func:`obstacle_cost_and_gradient` after ``xi`` for one robot and scene.
 
-    Cached: a situation's goals share them, and building them (sphere groups, bounds) costs more
-    than a few kernel calls. The arrays are read-only.
+    Cached: a situation's goals share them, and building them (bounds) costs more than a few
+    kernel calls; the robot's part (:func:`chain_arguments`, :func:`sphere_arguments`) is built
+    once per robot. The arrays are read-only.
     """
-    chain = robot.chain
     arr = scene.arrays(include_target)
     # Scene.arrays packs (table, target, *obstacles): the target is the first cylinder
     target_cyl = 0 if include_target else -1
     return (
-        *chain_arguments(robot), read_only(chain.sphere_joint, np.int64),
+        *chain_arguments(robot), *sphere_arguments(robot),
         *map(read_only, (
-            chain.sphere_offset, chain.sphere_radius, *sphere_groups(chain),
             arr.box_rotation, arr.box_position, arr.box_half, np.linalg.norm(arr.box_half, axis=1),
             arr.cyl_rotation, arr.cyl_position, arr.cyl_radius, arr.cyl_half_height,
             np.hypot(arr.cyl_radius, arr.cyl_half_height),
@@ -444,6 +443,15 @@ def kernel_arguments(robot, scene, collision_clearance: float, include_target: b
         int(target_cyl), read_only(allowed_sphere_mask(robot), np.bool_),
         float(check_approach_fraction(approach_fraction)),
     )
+
+
+@functools.lru_cache(maxsize=8)
+def sphere_arguments(robot) -> tuple[np.ndarray, ...]:
+    """The body spheres' arguments of the kernel (joint, offset, radius, then :func:`sphere_groups`),
+    read-only, once per robot: the groups' Python loop cost ~0.3 ms for each new situation's field."""
+    chain = robot.chain
+    return (read_only(chain.sphere_joint, np.int64),
+            *map(read_only, (chain.sphere_offset, chain.sphere_radius, *sphere_groups(chain))))
 
 
 @functools.lru_cache(maxsize=8)

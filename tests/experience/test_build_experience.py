@@ -12,7 +12,7 @@ import pytest
 import workload
 
 from harness.executors import make_executor
-from harness.experience import build_experience, execute_run, make_spec
+from harness.experience import build_experience, execute_run, make_spec, optimizer_identity
 from harness.store import RUN_COLUMNS, Store
 
 from tests.experience.dask_cluster import needs_dask
@@ -123,6 +123,20 @@ def test_an_initial_trajectory_is_part_of_the_key(fake_plugins, tmp_path):
     assert seeded.key == make_spec(situation, goal, 0.0, workload.FAKE, {}, plugins, init=init.copy()).key
     table, _ = _build([plain, seeded], tmp_path)
     assert table["init"].iloc[0] == "straight_line" and table["init"].iloc[1].startswith("trajectory:")
+
+
+def test_a_spec_made_with_the_optimizer_identity_is_the_spec_made_without(fake_plugins):
+    # the driver computes the identity once per suite instead of once per run (issue 19)
+    plugins = fake_plugins.plugins
+    [situation] = workload.situations(1)
+    goal = workload.goals(situation, 1)[0]
+    params = {"n_waypoints": 9}
+    identity = optimizer_identity(plugins, workload.FAKE, params)
+    assert identity.params != params  # defaults included: a changed default changes the key
+    given = make_spec(situation, goal, 0.0, workload.FAKE, params, plugins, identity=identity)
+    assert vars(given) == vars(make_spec(situation, goal, 0.0, workload.FAKE, params, plugins))
+    with pytest.raises(ValueError, match="identity"):  # another optimizer's or other parameters' identity
+        make_spec(situation, goal, 0.0, workload.FAKE, {"n_waypoints": 10}, plugins, identity=identity)
 
 
 class _Tty(io.StringIO):

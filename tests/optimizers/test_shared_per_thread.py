@@ -50,3 +50,21 @@ def test_the_checkers_link_hulls_are_per_thread_too():
     worker.start()
     worker.join()
     assert there[0] is not here and _shared_objects()[1].geometry is here
+
+
+def test_the_robots_sphere_arrays_are_built_once_and_read_only():
+    # every situation's field takes the same read-only sphere and group arrays (what may be shared
+    # between threads: nothing writes them); they are the chain's, with its sphere groups
+    import numpy as np
+    from harness_plugins.optimizers.chomp_kernel import sphere_groups
+
+    robot = load_robot("panda")
+    other = Scene(table=SCENE.table, target=SCENE.target,
+                  obstacles=(Box(size=(0.1, 0.1, 0.2), position=(0.5, 0.3, 0.3)),))
+    fields = [Chomp().obstacle_field(Problem(robot, scene, robot.nominal, robot.nominal)) for scene in (SCENE, other)]
+    spheres = [f.args[3:9] for f in fields]
+    assert all(a is b for a, b in zip(*spheres, strict=True))
+    assert not any(a.flags.writeable for a in spheres[0])
+    chain = robot.chain
+    expected = (chain.sphere_joint, chain.sphere_offset, chain.sphere_radius, *sphere_groups(chain))
+    assert all(np.array_equal(a, b) for a, b in zip(spheres[0], expected, strict=True))

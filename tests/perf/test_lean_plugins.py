@@ -89,6 +89,23 @@ def test_a_lazy_lookup_imports_only_the_declaring_module(site):
     assert not pm.complete
 
 
+def test_a_name_looked_up_again_asks_no_distribution_metadata(monkeypatch):
+    # the driver looks its optimizer up for every run spec: each lookup used to read every
+    # candidate's distribution name from disk again (~0.6 ms each)
+    import harness.plugins as plugins_module
+
+    pm = PluginManager(lazy=True)
+    first = pm.get("optimizers", "goalset_chomp")
+    reads = []
+    real = plugins_module._dist_name
+    monkeypatch.setattr(plugins_module, "_dist_name", lambda ep: reads.append(ep) or real(ep))
+    for _ in range(3):
+        assert pm.get("optimizers", "goalset_chomp") is first
+    assert reads == []
+    pm.get("learners", "random")  # a name not looked up before is still resolved
+    assert reads and "baselines" in _loaded(pm)
+
+
 def test_an_undeclared_module_is_always_imported_so_a_duplicate_is_still_refused(site):
     _fake_dist(site, "lean-fake-undeclared", "lean_fake_undeclared", _LEARNER.format(names=["random"]), None)
     with pytest.raises(DuplicatePluginError, match="random"):

@@ -333,3 +333,21 @@ def test_ompl_own_parser_reads_the_log_and_computes_the_best_planner_views(run_d
     assert [e[0] for e in enums] == [*STATUSES, "expectation"]
     n_progress = con.execute("SELECT COUNT(*) FROM progress").fetchone()[0]
     assert n_progress > 0
+
+
+def test_a_progress_line_is_the_per_number_text_and_is_made_once_per_run():
+    from harness.report.ompl import _progress_line, _real
+
+    history = [3.5, 1e-300, float("nan"), float("inf"), -float("inf"), -2.0, 0.1 + 0.2, 123456789.123]
+    row = {"run_key": "k", "run_wall_s": 0.0123, "excluded": False}
+    times = np.linspace(0.0, 0.0123, len(history))
+    expected = "".join(f"{_real(float(t))},{i},{_real(float(c))},;" for i, (t, c) in enumerate(zip(times, history)))
+    made: dict = {}
+    histories = {"k": np.array(history)}
+    line = _progress_line(row, histories, made)
+    assert line == expected
+    assert _progress_line(row, {"k": history}) == expected
+    # the same run chosen by another method: the line kept, not formatted again
+    assert _progress_line(dict(row), histories, made) is line
+    assert _progress_line({**row, "excluded": True}, histories, made) == ""
+    assert _progress_line({**row, "run_wall_s": 0.7}, {"k": [2.0]}, made) == "0.7,0,2.0,;"  # another wall
