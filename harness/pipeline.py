@@ -227,23 +227,27 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         specs = shard_specs(specs, shard)
     if warm is not None:
         warm.before_runs(specs, store, fresh)
-    runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
-                                     retries=suite.execution.retries)
-    stage(_stage_name("experience", replication))
-    if shard is not None:
+    if shard is not None:  # a shard computes its slice of the experience and nothing after it
+        runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
+                                         retries=suite.execution.retries)
+        stage(_stage_name("experience", replication))
         return _Replication(worlds, runs, summary, runs, [], None)
-    noise_floor = None
-    if replication == 0:  # the optimizer's noise is a property of the optimizer, measured once
-        from harness.noise_floor import measure_noise_floor
+    # the features depend on the worlds alone: a driver thread computes them while the workers run
+    # the experience, instead of after it with the workers idle (docs/design.md §2)
+    with _in_background(build_feature_table, [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
+                        robot, feature_plugins, _n_waypoints(suite, plugins)) as features_job:
+        runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
+                                         retries=suite.execution.retries)
+        stage(_stage_name("experience", replication))
+        noise_floor = None
+        if replication == 0:  # the optimizer's noise is a property of the optimizer, measured once
+            from harness.noise_floor import measure_noise_floor
 
-        noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
-                                          _n_waypoints(suite, plugins), seed=suite.report.seed)
-        stage("noise_floor")
-    with Waiting("features", "computing the goal features (a first run compiles the feature kernel)"):
-        features = build_feature_table(
-            [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
-            robot, feature_plugins, _n_waypoints(suite, plugins),
-        )
+            noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
+                                              _n_waypoints(suite, plugins), seed=suite.report.seed)
+            stage("noise_floor")
+        with Waiting("features", "computing the goal features (a first run compiles the feature kernel)"):
+            features = features_job.result()
     table = features.merge(
         runs.drop(columns=[c for c in ("split", "yaw") if c in runs.columns]),
         on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
@@ -256,6 +260,20 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
     ]
     stage(_stage_name("methods", replication))
     return _Replication(worlds, runs, summary, table, experiments, noise_floor)
+
+
+@contextlib.contextmanager
+def _in_background(fn, *args):
+    """``fn(*args)`` in a thread of its own; yields its future (``.result()`` re-raises what it
+    raised). Leaving the block early (an error, Ctrl-C) does not wait for it (the interpreter's
+    exit may, for the rest of the call): it computes nothing that is kept."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="harness-background")
+    try:
+        yield pool.submit(fn, *args)
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _stage_name(name: str, replication: int) -> str:
