@@ -9,7 +9,7 @@ A plugin registers a *factory* (usually the class itself) under a name. Besides 
 members (``solve``; ``columns`` and ``compute``; ``fit`` and ``score`` or ``choose``) the core may use
 these optional members, each with the default that applies when a plugin does not define it. The
 core reads them only through the functions of this module (:func:`optimizer_warm_up`,
-:func:`optimizer_warm_up_parts`, :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
+:func:`optimizer_warm_up_parts`, :func:`optimizer_warm_up_numba_only`, :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
 :func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`check_plugin_params`), never
 by probing plugins itself.
 
@@ -24,6 +24,10 @@ optimizer                   ``()``                     names of independent piec
 ``warm_up_parts``                                      each ``warm_up(robot_name, part)``: a fresh
                                                        checkout compiles them in one process each
                                                        (harness/warmup.py)
+optimizer                   ``False``                  the warm-up's only lasting effect is numba's
+``warm_up_numba_only``                                 on-disk cache: when that still holds all it
+                                                       compiled last time, the driver skips the
+                                                       background warm-up (harness/warmup_record.py)
 optimizer ``n_waypoints``   ``64``                     T of the trajectories ``solve`` returns; the
                                                        features' straight lines have as many rows
 optimizer ``version``       ``"0"``                    part of every cache key: bump it when the
@@ -442,6 +446,11 @@ def optimizer_warm_up_parts(factory: Callable[..., Any]) -> tuple[str, ...]:
     """The names of the optimizer's independent ``warm_up`` parts (``()``: one ``warm_up`` only)."""
     parts = _member(factory, "warm_up_parts", ()) if optimizer_warm_up(factory) is not None else ()
     return tuple(str(p) for p in parts or ())
+
+
+def optimizer_warm_up_numba_only(factory: Callable[..., Any]) -> bool:
+    """Whether the optimizer's warm-up does nothing that lasts but fill numba's on-disk cache."""
+    return optimizer_warm_up(factory) is not None and bool(_member(factory, "warm_up_numba_only", False))
 
 
 def check_plugin_params(instance: Any) -> None:

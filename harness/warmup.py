@@ -15,7 +15,10 @@ machine's cores (the built-in CHOMP: two parts of about equal compile time, so a
 fills in about half the time); one without runs ``warm_up(robot_name)`` in one process.
 
 Only a cluster on other machines (a dask scheduler address) gains nothing from a local compile:
-there the warm-up is skipped and each worker warms itself up as before.
+there the warm-up is skipped and each worker warms itself up as before. Nor does a driver whose
+numba cache already holds every kernel the last warm-up compiled, for an optimizer whose warm-up
+is nothing but that cache (harness/warmup_record.py): the processes would only load the kernels
+that each worker loads again, about 2.5 s of CPU each while the goal sets are built.
 """
 
 from __future__ import annotations
@@ -57,15 +60,18 @@ def warm_up_parts(factory, cores: int | None = None) -> list:
     return [list(parts[i::n]) for i in range(n)]
 
 
-def _compile(optimizer_name: str, origin: str, robot_name: str, parts: list, parent_death_signal: bool) -> None:
-    """In a background process: the optimizer's warm-up (these ``parts`` of it), as a worker would run it."""
+def _compile(optimizer_name: str, origin: str, robot_name: str, parts: list, parent_death_signal: bool,
+             record: str | None = None) -> None:
+    """In a background process: the optimizer's warm-up (these ``parts`` of it), as a worker would
+    run it; then, for a numba-only warm-up, its record at ``record`` (harness/warmup_record.py)."""
     from harness.api import optimizer_warm_up
     from harness.executors import _set_parent_death_signal, single_thread_environment
 
     if parent_death_signal:  # a killed driver leaves no compiling orphan behind, as with the workers
         _set_parent_death_signal()
     single_thread_environment()  # the same thread limits (and so the same compiled code paths) as a worker
-    hook = optimizer_warm_up(_factory(optimizer_name, origin))
+    factory = _factory(optimizer_name, origin)
+    hook = optimizer_warm_up(factory)
     if hook is None:
         return
     for part in parts:
@@ -73,6 +79,22 @@ def _compile(optimizer_name: str, origin: str, robot_name: str, parts: list, par
             hook(robot_name)
         else:
             hook(robot_name, part)
+    if record is not None:
+        from pathlib import Path
+
+        from harness.warmup_record import write_record
+
+        write_record(Path(record), factory)
+
+
+def _records(factory, optimizer_name: str, robot_name: str, groups: list) -> list | None:
+    """The record paths of the warm-up's processes, ``None`` when the warm-up is not numba-only."""
+    from harness.api import optimizer_warm_up_numba_only
+    from harness.warmup_record import record_path
+
+    if not optimizer_warm_up_numba_only(factory):
+        return None
+    return [record_path(factory, optimizer_name, robot_name, i, len(groups)) for i in range(len(groups))]
 
 
 class KernelWarmUp:
@@ -86,6 +108,7 @@ class KernelWarmUp:
         self.args = (optimizer_name, origin, robot_name)
         remote = getattr(executor, "kind", "") == "dask" and getattr(executor, "scheduler", None)
         self.enabled = not remote
+        self.skipped = False  # numba's cache already held what the last warm-up compiled
         self._procs: list = []
 
     def start(self) -> KernelWarmUp:
@@ -93,15 +116,27 @@ class KernelWarmUp:
             import multiprocessing
             import threading
 
+            records = None
             try:
-                groups = warm_up_parts(_factory(self.args[0], self.args[1]))
+                factory = _factory(self.args[0], self.args[1])
+                groups = warm_up_parts(factory)
+                records = _records(factory, self.args[0], self.args[2], groups)
             except Exception:  # noqa: BLE001 - the runs meet the same problem and report it
                 groups = [[None]]
+            if records is not None:
+                from harness.warmup_record import cache_serves
+
+                if all(cache_serves(path, factory) for path in records):
+                    # the workers load the same kernels from the cache before their first run
+                    log.debug("numba's cache holds every kernel of the last warm-up: none is started")
+                    self.skipped = True
+                    return self
             ctx = multiprocessing.get_context("spawn")
             # PDEATHSIG fires when the thread that started the child exits: only safe from the main thread
             pdeath = threading.current_thread() is threading.main_thread()
             for i, parts in enumerate(groups):
-                proc = ctx.Process(target=_compile, args=(*self.args, parts, pdeath), daemon=True,
+                record = None if records is None else str(records[i])
+                proc = ctx.Process(target=_compile, args=(*self.args, parts, pdeath, record), daemon=True,
                                    name=f"harness-kernel-warm-up-{i}")
                 proc.start()
                 self._procs.append(proc)

@@ -150,6 +150,9 @@ class Chomp(Optimizer):
     #: independent pieces of :meth:`warm_up` that separate processes can compile at once
     #: (harness/warmup.py); ``warm_up(robot)`` without a part does them all
     warm_up_parts = ("descent", "check")
+    #: what the warm-up leaves behind is numba's on-disk cache alone: a driver that finds it still
+    #: holding every kernel compiled last time skips the background warm-up (harness/warmup_record.py)
+    warm_up_numba_only = True
 
     @staticmethod
     def warm_up(robot_name: str = "panda", part: str | None = None) -> float:
