@@ -1,5 +1,5 @@
 """What a finished kernel warm-up compiled, and whether numba's on-disk cache still serves all of it
-(harness/warmup.py; docs/design.md §8).
+(harness/warmup.py; docs/design.md §4).
 
 With the kernels already in numba's cache, the background warm-up processes only import the
 optimizer and load what every worker loads again before its first run anyway: about 2.5 s of CPU
