@@ -264,16 +264,27 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
 
 @contextlib.contextmanager
 def _in_background(fn, *args):
-    """``fn(*args)`` in a thread of its own; yields its future (``.result()`` re-raises what it
-    raised). Leaving the block early (an error, Ctrl-C) does not wait for it (the interpreter's
-    exit may, for the rest of the call): it computes nothing that is kept."""
-    from concurrent.futures import ThreadPoolExecutor
+    """``fn(*args)`` in a daemon thread of its own; yields its future (``.result()`` re-raises what
+    it raised). Leaving the block early (an error, Ctrl-C) waits for nothing, not even at the
+    interpreter's exit (a daemon thread): the call computes nothing that is kept."""
+    import threading
+    from concurrent.futures import Future
 
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="harness-background")
+    future: Future = Future()
+
+    def call() -> None:
+        if not future.set_running_or_notify_cancel():
+            return
+        try:
+            future.set_result(fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to whoever asks for the result
+            future.set_exception(exc)
+
+    threading.Thread(target=call, name="harness-background", daemon=True).start()
     try:
-        yield pool.submit(fn, *args)
+        yield future
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        future.cancel()  # a call not yet started never starts
 
 
 def _stage_name(name: str, replication: int) -> str:

@@ -93,3 +93,26 @@ def test_a_failing_feature_table_fails_the_run_and_keeps_the_experience(monkeypa
         assert len(store) > 0  # the finished runs are committed, the next run reuses them
     finally:
         store.close()
+
+
+def test_leaving_early_waits_for_nothing_and_the_thread_never_holds_up_the_exit():
+    import time
+
+    from harness.pipeline import _in_background
+
+    started = threading.Event()
+
+    def slow():
+        started.set()
+        time.sleep(30)
+
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with _in_background(slow):
+            assert started.wait(10)
+            raise KeyboardInterrupt
+    assert time.monotonic() - t0 < 10
+    [thread] = [t for t in threading.enumerate() if t.name == "harness-background"]
+    assert thread.daemon  # the interpreter's exit does not join it
+    with _in_background(lambda a, b: a + b, 2, 3) as job:
+        assert job.result(10) == 5
