@@ -112,7 +112,7 @@ def test_leaving_early_waits_for_nothing_and_the_thread_never_holds_up_the_exit(
             assert started.wait(10)
             raise KeyboardInterrupt
     assert time.monotonic() - t0 < 10
-    [thread] = [t for t in threading.enumerate() if t.name == "harness-background"]
-    assert thread.daemon  # the interpreter's exit does not join it
+    threads = [t for t in threading.enumerate() if t.name == "harness-background"]
+    assert threads and all(t.daemon for t in threads)  # the interpreter's exit does not join them
     with _in_background(lambda a, b: a + b, 2, 3) as job:
         assert job.result(10) == 5
