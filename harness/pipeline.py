@@ -227,24 +227,25 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         specs = shard_specs(specs, shard)
     if warm is not None:
         warm.before_runs(specs, store, fresh)
-    if shard is not None:  # a shard computes its slice of the experience and nothing after it
-        runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
-                                         retries=suite.execution.retries)
-        stage(_stage_name("experience", replication))
-        return _Replication(worlds, runs, summary, runs, [], None)
+    n_waypoints = _n_waypoints(suite, plugins)
     # the features depend on the worlds alone: a driver thread computes them while the workers run
-    # the experience, instead of after it with the workers idle (docs/design.md §2)
-    with _in_background(build_feature_table, [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
-                        robot, feature_plugins, _n_waypoints(suite, plugins)) as features_job:
+    # the experience, instead of after it with the workers idle (docs/design.md §2); a shard
+    # computes its slice of the experience and nothing after it
+    features_meanwhile = contextlib.nullcontext() if shard is not None else _in_background(
+        build_feature_table, [(w.situation, w.scene, w.goal_set) for split in worlds for w in worlds[split]],
+        robot, feature_plugins, n_waypoints)
+    with features_meanwhile as features_job:
         runs, summary = build_experience(specs, store, ex, fresh=fresh, timeout_s=suite.execution.timeout_s,
                                          retries=suite.execution.retries)
         stage(_stage_name("experience", replication))
+        if shard is not None:
+            return _Replication(worlds, runs, summary, runs, [], None)
         noise_floor = None
         if replication == 0:  # the optimizer's noise is a property of the optimizer, measured once
             from harness.noise_floor import measure_noise_floor
 
-            noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex,
-                                              _n_waypoints(suite, plugins), seed=suite.report.seed)
+            noise_floor = measure_noise_floor(runs, worlds, suite, opt_params, plugins, store, ex, n_waypoints,
+                                              seed=suite.report.seed)
             stage("noise_floor")
         with Waiting("features", "computing the goal features (a first run compiles the feature kernel)"):
             features = features_job.result()
