@@ -122,6 +122,9 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                 return RunResult(exit_code=EXIT_FAILED if shard_errors else EXIT_OK, out_dir=out, shard=done)
             first = reps[0]
             experiments = [pool_replications([rep.experiments[i] for rep in reps]) for i in range(len(suite.experiments))]
+            # the files written, the figures and pictures waited for: a stage of its own on the terminal
+            progress = renders.enter_context(StageProgress("outputs", unit="files"))
+            renders.enter_context(current_stage(progress))
             images = None
             if suite.report.render and suite.report.figures:
                 from harness.report.pictures import report_images

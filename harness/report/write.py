@@ -12,6 +12,7 @@ import pandas as pd
 
 from harness.evaluation import ExperimentResult
 from harness.offload import PendingImages
+from harness.progress import advance
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
 
@@ -46,6 +47,7 @@ def _atomic_write(path: Path, data: bytes | str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    advance(1, path.name)  # the run's "outputs" stage, when there is one (harness.progress)
 
 
 def choices_frame(experiments: Sequence[ExperimentResult]) -> pd.DataFrame:
@@ -106,11 +108,23 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     if features is not None:
         _atomic_write(out / "features.csv", _csv(features))
 
+    logs = ompl_logs(experiments, suite_name=suite.name, setup=_setup_lines(suite), seed=report.seed,
+                     time_limit_s=suite.execution.timeout_s, created=board["created"],
+                     cost_histories=report_data.cost_histories if report_data else None)
+    _atomic_write(out / "ompl.log", "".join(logs.values()))
+    if len(logs) > 1:
+        (out / "ompl").mkdir(exist_ok=True)
+        for name, text in logs.items():
+            _atomic_write(out / "ompl" / f"{name}.log", text)
+
     images: dict[str, bytes] = {}
     if figures and report.figures:
         from harness.report.figures import render_figures
 
+        advance(0, "figures")
         images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
+    if extra_images:
+        advance(0, "pictures")
     for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here
         images[name if name.endswith(".png") else f"{name}.png"] = png
     if isinstance(extra_images, PendingImages) and len(extra_images) and "stages_s" in board["dataset"]:
@@ -131,13 +145,4 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
 
     if report_data is not None and report_data.situations is not None:  # for harness export robometrics
         _atomic_write(out / "situations.json", json.dumps(report_data.situations) + "\n")
-
-    logs = ompl_logs(experiments, suite_name=suite.name, setup=_setup_lines(suite), seed=report.seed,
-                     time_limit_s=suite.execution.timeout_s, created=board["created"],
-                     cost_histories=report_data.cost_histories if report_data else None)
-    _atomic_write(out / "ompl.log", "".join(logs.values()))
-    if len(logs) > 1:
-        (out / "ompl").mkdir(exist_ok=True)
-        for name, text in logs.items():
-            _atomic_write(out / "ompl" / f"{name}.log", text)
     return board
