@@ -222,6 +222,23 @@ def warm_once(hook: Callable[[Any], Any] | None, item: Any, done: set) -> None:
         log.debug("warm-up of %s failed", name, exc_info=True)
 
 
+def _released() -> None:
+    """End a worker whose pipe the driver closed: every result it computed has been sent.
+
+    It leaves with ``os._exit`` after flushing its streams, skipping the interpreter's teardown of
+    what the runs and fits imported (torch, numba, scikit-learn, pinocchio): ~0.5 s that the end of
+    every run waited for in ``close``. Nothing of the run is lost with it: the driver commits a row
+    only once its artifact is durable, written by the worker or by the driver itself
+    (docs/design.md §7), and the worker's background writer is a daemon thread, which a normal
+    exit does not wait for either.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    logging.shutdown()
+    os._exit(0)
+
+
 def _worker_main(conn, parent_death_signal: bool) -> None:
     """Worker loop: receive pickled (task id, fn, warm-up, item); reply the result.
 
@@ -241,7 +258,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
         try:
             payload = conn.recv_bytes()
         except (EOFError, OSError):
-            return  # the driver went away
+            _released()  # the driver closed the pool, or went away
         task_id = None
         try:
             # unpickling imports fn's module: part of the warm-up, not of the run's time

@@ -68,3 +68,21 @@ def test_an_exception_in_the_task_is_an_error_value(fake_site):
 def test_unknown_executor_names_the_known_ones():
     with pytest.raises(BadInputError, match="(?i)did you mean 'process'"):
         make_executor("proces")
+
+
+def test_a_released_worker_leaves_at_once_with_its_output_flushed(fake_site, tmp_path, capfd):
+    """Closing the pool ends each worker without the interpreter's teardown (exit handlers, module
+    finalisation: ~0.5 s with torch and numba loaded, which the end of every run waited for), yet
+    with exit code 0, every result delivered and what it wrote to its streams flushed."""
+    import harness_test_fakes as fakes
+
+    marker = tmp_path / "exit-handler-ran"
+    items = [{"value": v, "text": f"<trace {v}>", "marker": str(marker)} for v in range(4)]
+    with make_executor("process", workers=2) as ex:
+        got = {item["value"]: result for item, result in ex.run(fakes.task_leaving_traces, items, timeout_s=60)}
+        processes = [w.process for w in ex._pool]
+    assert sorted(got) == [0, 1, 2, 3] and not any(isinstance(r, RunFailure) for r in got.values())
+    assert processes and all(p.exitcode == 0 for p in processes)
+    err = capfd.readouterr().err
+    assert all(f"<trace {v}>" in err for v in range(4))
+    assert not marker.exists()

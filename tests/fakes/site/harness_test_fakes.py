@@ -138,6 +138,17 @@ def warm_up_logged(item) -> None:
         f.write(f"{os.getpid()}\n")
 
 
+def task_leaving_traces(item: dict):
+    """:func:`task`, also writing ``item["text"]`` to stderr without a newline (it stays in the
+    stream's buffer) and registering an exit handler that would create ``item["marker"]``."""
+    import atexit
+    import sys
+
+    sys.stderr.write(item["text"])
+    atexit.register(lambda: open(item["marker"], "w").close())
+    return task(item)
+
+
 def task_with_attribute_warm_up(item: dict):
     return task(item)
 
