@@ -45,6 +45,16 @@ def run_harness(*args, env=None, cwd=None, timeout=300):
     )
 
 
+def ctrl_c_as_in_a_terminal() -> None:
+    """``preexec_fn`` of a child that a test interrupts with SIGINT: it starts with SIGINT's default
+    disposition, as a terminal's foreground job does. Tests run from a shell's background job
+    inherit SIGINT ignored, and Python keeps an inherited SIG_IGN, so the child would never see
+    the Ctrl-C the test sends."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def write_suite(directory, text: str, name: str = "suite.yaml") -> Path:
     """``text`` written to ``directory/name``; the path."""
     path = Path(directory) / name

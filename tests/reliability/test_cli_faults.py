@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from harness.store import STORE_SCHEMA, Store
-from tests.helpers import leaderboard_results
+from tests.helpers import ctrl_c_as_in_a_terminal, leaderboard_results
 
 pytestmark = pytest.mark.slow
 
@@ -67,7 +67,7 @@ def _wait_rows(cache: Path, n: int, proc: subprocess.Popen, timeout: float = 300
 def test_interrupted_harness_run_then_the_same_command_recomputes_only_what_is_missing(fake_plugins, tmp_path, sig):
     suite, cache, out = _suite(tmp_path), tmp_path / "cache", tmp_path / "out"
     args = (suite, "--out", out, "--cache", cache, "--workers", "2")
-    proc = _harness(fake_plugins.env, *args, start_new_session=True)
+    proc = _harness(fake_plugins.env, *args, start_new_session=True, preexec_fn=ctrl_c_as_in_a_terminal)
     _wait_rows(cache, 4, proc)
     os.killpg(proc.pid, sig)  # Ctrl-C reaches the whole process group; SIGKILL only the driver's group
     _, err = proc.communicate(timeout=60)

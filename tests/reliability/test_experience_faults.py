@@ -18,6 +18,7 @@ import workload
 from harness.executors import make_executor
 from harness.experience import build_experience
 from harness.store import STORE_SCHEMA, Store
+from tests.helpers import ctrl_c_as_in_a_terminal
 
 DRIVER = Path(__file__).resolve().parents[1] / "fakes" / "drive_experience.py"
 N_SIT, N_GOALS = 4, 8
@@ -107,7 +108,8 @@ def test_sigkill_of_the_driver_then_the_same_command_recomputes_only_what_is_mis
 def test_sigint_commits_what_finished_and_exits_130(fake_plugins, tmp_path):
     cache, out = tmp_path / "cache", tmp_path / "runs.csv"
     # a new session, and SIGINT to the whole group: what Ctrl-C in a terminal does
-    proc = _driver(cache, out, fake_plugins.env, "--delay", "0.2", start_new_session=True)
+    proc = _driver(cache, out, fake_plugins.env, "--delay", "0.2", start_new_session=True,
+                   preexec_fn=ctrl_c_as_in_a_terminal)
     _wait_for_rows(cache, 4, proc)
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(60) == 130
