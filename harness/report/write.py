@@ -30,12 +30,13 @@ def _umask() -> int:
     return mask
 
 
-def _atomic_write(path: Path, data: bytes | str) -> None:
+def _atomic_write(path: Path, data: bytes | str, *, counted: bool = True) -> None:
     """Write through a temp file and rename, so a reader never sees a half-written output.
 
     The file gets the mode an ordinary ``open(path, "w")`` would give it (0o666 less the process's
     umask, typically 0644): ``mkstemp`` creates its file 0600, which would hide a run's outputs from
-    other users and from a web server.
+    other users and from a web server. ``counted``: the file is one more of the run's outputs stage
+    (``False`` for a file written again).
     """
     raw = data.encode("utf-8") if isinstance(data, str) else data
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -47,7 +48,8 @@ def _atomic_write(path: Path, data: bytes | str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    advance(1, path.name)  # the run's "outputs" stage, when there is one (harness.progress)
+    if counted:  # one more file in the run's "outputs" stage, when there is one (harness.progress)
+        advance(1, path.name)
 
 
 def choices_frame(experiments: Sequence[ExperimentResult]) -> pd.DataFrame:
@@ -130,7 +132,7 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     if isinstance(extra_images, PendingImages) and len(extra_images) and "stages_s" in board["dataset"]:
         # drawn in the render process while the lines above ran: their time is known only now
         board["dataset"]["stages_s"]["renders"] = round(extra_images.wall_s, 2)
-        _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
+        _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n", counted=False)  # again
     if images:
         (out / "figures").mkdir(exist_ok=True)
         for name, png in images.items():

@@ -53,9 +53,11 @@ def test_a_wait_for_the_pictures_is_named_and_comes_after_every_table(tmp_path, 
                 release.set()
 
         progress.advance = advance
-        write_outputs(run, suite, path, [main_experiment], runs_table(*tables.values()), None, dataset,
-                      figures=False, extra_images=images)
+        write_outputs(run, suite, path, [main_experiment], runs_table(*tables.values()), None,
+                      dict(dataset, stages_s={"experience": 1.0}), figures=False, extra_images=images)
     assert {"leaderboard.json", "choices.csv", "runs.csv", "ompl.log"} <= set(waited[0])
+    # leaderboard.json is written again with the pictures' drawing time: still one file
+    assert progress.count == sum(p.is_file() for p in run.rglob("*"))
     assert "report.html" not in waited[0]
     assert any("(pictures)" in line for line in out.getvalue().splitlines())
     assert (run / "figures" / "fig7_main.png").read_bytes() == PNG
