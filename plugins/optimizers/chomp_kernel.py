@@ -22,6 +22,10 @@ Why it is fast:
   offset from that centre, and the primitive's bounding sphere); a skipped primitive has zero
   potential, and the minimum over the others is the scene's minimum whenever the minimum matters
   (c > 0);
+- a memo of clear placements across calls (:func:`clearance_memo`, docs/design.md §8): a sphere
+  found more than ``eps + V`` from every primitive is not looked at again while its centre stays
+  within V of where it was; along a descent that spares about two thirds of the spheres that are
+  within reach of the scene but cost nothing;
 - distances only while looking for a sphere's closest primitive; the gradient of the one that
   wins (and of the target) is evaluated once, and only where its potential is non-zero (about
   half of the SDFs evaluated are beyond ``eps``);
@@ -51,17 +55,35 @@ from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask
 from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf, read_only
 
 
+# metres the clearance memo keeps below its bounds: far above the rounding of an SDF (~1e-16 m)
+MEMO_MARGIN = 1e-9
+
+
 def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
     """Scratch arrays of :func:`obstacle_cost_and_gradient` for T waypoints, n joints, S spheres:
     sphere centres X (S, 3, T), costs C (T, S), cost gradients G (T, S, 3), arc-length weights
-    W (T, S), unit tangents U (T, S, 3), joint origins O and axes Z (n, 3, T).
+    W (T, S), unit tangents U (T, S, 3), joint origins O and axes Z (n, 3, T), then the clearance
+    memo V, P (:func:`clearance_memo`, empty).
 
     Allocated once per (T, n, S) and reused: fresh ~300 kB buffers on every call cost more than
     the kinematics (large allocations come back from the OS as new pages). X, O and Z keep the
     waypoints innermost, so the kinematics run over all waypoints of a joint in one vector loop.
     """
     return (np.empty((S, 3, T)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
-            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)))
+            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)), *clearance_memo(T, S))
+
+
+def clearance_memo(T: int, S: int) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's memo of clear sphere placements: slack V (T, S) and centre P (T, S, 3).
+
+    ``V[t, s] > 0`` records that with its centre at ``P[t, s]`` sphere s at waypoint t was more
+    than ``eps + V[t, s]`` from every primitive, the target included. SDFs are 1-Lipschitz, so
+    while the centre stays within V of P the sphere still costs nothing, and the kernel skips its
+    primitives (the Verlet-list argument of molecular dynamics). Consecutive iterates of a descent
+    move most spheres by far less than their slack. The memo stays valid for any trajectory, but
+    only for one scene, robot and ``eps``: start it empty (V ≤ 0) for each field.
+    """
+    return np.full((T, S), -1.0), np.empty((T, S, 3))
 
 
 @njit(cache=True, inline="always", error_model="numpy")  # tiny: costs no compile time inlined
@@ -154,7 +176,7 @@ def obstacle_cost_and_gradient(
     group_center, group_radius, sphere_reach,
     box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
     target_cyl, sphere_allowed, approach, grad,
-    X, C, G, W, U, Ow, Zw,
+    X, C, G, W, U, Ow, Zw, V, P,
 ):
     """f_obs of trajectory ``xi`` (T, n); writes ∇f_obs into ``grad`` (T, n).
 
@@ -169,7 +191,8 @@ def obstacle_cost_and_gradient(
     the joint frame), ``sphere_reach`` (S,) is each sphere's distance from its group's centre plus
     its radius; ``box_bound`` / ``cyl_bound`` are the primitives' bounding-sphere radii about
     their centres; ``eps`` is the clearance of the potential. ``X .. Zw`` is the scratch space of
-    :func:`workspace` (any contents).
+    :func:`workspace` (any contents); ``V, P`` its memo of clear placements (:func:`clearance_memo`),
+    read and updated here.
     """
     T, n = xi.shape
     S = sphere_radius.shape[0]
@@ -196,19 +219,19 @@ def obstacle_cost_and_gradient(
                 X[s, i, t] = Rw[j, i, 0, t] * f0 + Rw[j, i, 1, t] * f1 + Rw[j, i, 2, t] * f2 + Ow[j, i, t]
     # ---- distance of each primitive from joint k's sphere group at every waypoint: the SDF at the
     # group's centre (the SDF is 1-Lipschitz, so a sphere ρ from the centre is at least
-    # sdf(centre) - ρ from the primitive); inf = the whole group is out of reach
+    # sdf(centre) - ρ from the primitive). Kept as computed, also beyond the group's reach: the
+    # clearance memo takes its bounds from these distances
     near = np.empty((n, nb + nc, T))
     group_closest = np.empty((n, T))
     for k in range(n):
-        reach = group_radius[k] + eps
         for b in range(nb):
             for t in range(T):
-                dg = box_distance(box_R, box_p, box_half, b, centre[k, 0, t], centre[k, 1, t], centre[k, 2, t])
-                near[k, b, t] = dg if dg <= reach else np.inf
+                near[k, b, t] = box_distance(box_R, box_p, box_half, b, centre[k, 0, t], centre[k, 1, t],
+                                             centre[k, 2, t])
         for b in range(nc):
             for t in range(T):
-                dg = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, centre[k, 0, t], centre[k, 1, t], centre[k, 2, t])[0]
-                near[k, nb + b, t] = dg if dg <= reach else np.inf
+                near[k, nb + b, t] = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, centre[k, 0, t], centre[k, 1, t],
+                                                  centre[k, 2, t])[0]
         for t in range(T):
             closest = np.inf
             for b in range(nb + nc):
@@ -235,39 +258,63 @@ def obstacle_cost_and_gradient(
             p0 = X[s, 0, t]
             p1 = X[s, 1, t]
             p2 = X[s, 2, t]
+            # still within its slack of a placement where it was clear of everything: c = 0
+            slack = V[t, s]
+            if slack > 0.0:
+                m0 = p0 - P[t, s, 0]
+                m1 = p1 - P[t, s, 1]
+                m2 = p2 - P[t, s, 2]
+                if m0 * m0 + m1 * m1 + m2 * m2 < slack * slack:
+                    continue
             reach = sphere_radius[s] + eps
             # distances only while searching; the gradient of the primitive that wins (and of the
-            # target) is computed once, and only where its potential is non-zero
+            # target) is computed once, and only where its potential is non-zero. ``slack`` becomes
+            # the least margin beyond eps that any primitive keeps from the sphere (a lower bound
+            # wherever a cull spared the distance)
+            slack = np.inf
             best = np.inf
             best_b = -1          # 0..nb-1: a box, nb..: a cylinder
             dtar = np.inf
             for b in range(nb):
                 if near[j, b, t] > horizon:
+                    slack = min(slack, near[j, b, t] - horizon)
                     continue
                 # and the primitive's bounding sphere, tighter than the group bound for small ones
                 dx = p0 - box_p[b, 0]
                 dy = p1 - box_p[b, 1]
                 dz = p2 - box_p[b, 2]
                 lim = box_bound[b] + reach
-                if dx * dx + dy * dy + dz * dz > lim * lim:
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 > lim * lim:
+                    slack = min(slack, np.sqrt(r2) - lim)
                     continue
                 d = box_distance(box_R, box_p, box_half, b, p0, p1, p2)
+                slack = min(slack, d - reach)
                 if d < best:
                     best, best_b = d, b
             for b in range(nc):
                 if near[j, nb + b, t] > horizon:
+                    slack = min(slack, near[j, nb + b, t] - horizon)
                     continue
                 dx = p0 - cyl_p[b, 0]
                 dy = p1 - cyl_p[b, 1]
                 dz = p2 - cyl_p[b, 2]
                 lim = cyl_bound[b] + reach
-                if dx * dx + dy * dy + dz * dz > lim * lim:
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 > lim * lim:
+                    slack = min(slack, np.sqrt(r2) - lim)
                     continue
                 d = cylinder_sdf(cyl_R, cyl_p, cyl_r, cyl_hh, b, p0, p1, p2)[0]
+                slack = min(slack, d - reach)
                 if b == target_cyl:
                     dtar = d
                 elif d < best:
                     best, best_b = d, nb + b
+            # a nanometre below the bound covers the rounding of the distances it came from
+            V[t, s] = slack - MEMO_MARGIN
+            P[t, s, 0] = p0
+            P[t, s, 1] = p1
+            P[t, s, 2] = p2
             c_scene, dc = _potential(best - sphere_radius[s], eps)
             c_tar, dct = _potential(dtar - sphere_radius[s], eps)
             if c_tar > 0.0 and sphere_allowed[s]:

@@ -111,3 +111,42 @@ def test_descents_are_bit_identical_to_the_frozen_kernel(panda):
         assert _same_bits(new.trajectory, old.trajectory)
         assert _same_bits(new.cost_history, old.cost_history)
         assert _same_bits([new.cost, new.cost_obstacle], [old.cost, old.cost_obstacle])
+
+
+def _looked_at(field, T, clear_only=False):
+    """(t, s) whose primitives the last call of ``field`` looked at (their memo centre is the
+    sphere's), or only those of them found clear (c = 0)."""
+    X, C, P = field._work[T][0], field._work[T][1], field._work[T][8]
+    looked = np.all(P == X.transpose(2, 0, 1), axis=2)
+    return int(np.sum(looked & (C == 0.0) if clear_only else looked))
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.02])
+def test_the_clearance_memo_skips_spheres_and_changes_no_bit(panda, clutter, random_trajectories, eps):
+    """Trajectories creeping in small steps from one random trajectory to another and back, as a
+    descent's iterates do, through one field whose memo of clear placements persists: every call
+    gives the frozen kernel's bits, spheres crossing into ``eps`` included, and the memo spares a
+    good share of the clear spheres a fresh field looks at."""
+    a, b, c = random_trajectories(panda, 3, 64, seed=31)
+    path = [(1 - lam) * a + lam * b for lam in np.linspace(0.0, 1.0, 1000)]
+    path += [(1 - lam) * b + lam * c for lam in np.linspace(0.0, 1.0, 1000)] + [a, c, b]  # and big jumps
+    fast = FastObstacleCost(panda, clutter, eps, True)
+    frozen = FrozenObstacleCost(fast)
+    costs = []
+    looked_at = {"memo": 0, "fresh": 0, "fresh, found clear": 0}
+    for xi in path:
+        xi = np.ascontiguousarray(xi)
+        fresh = FastObstacleCost(panda, clutter, eps, True)  # an empty memo: looks at every sphere in reach
+        f_new, g_new = fast(xi)
+        f_old, g_old = frozen(xi)
+        assert _same_bits(f_new, f_old) and _same_bits(g_new, g_old), (f_new, f_old)
+        f_fresh, _ = fresh(xi)
+        assert _same_bits(f_fresh, f_old)
+        looked_at["memo"] += _looked_at(fast, 64)
+        looked_at["fresh"] += _looked_at(fresh, 64)
+        looked_at["fresh, found clear"] += _looked_at(fresh, 64, clear_only=True)
+        costs.append(f_old)
+    assert min(costs) < max(costs) and max(costs) > 0, "the path must enter and leave the clutter's reach"
+    # the memo only ever spares spheres that are clear: here 47 % of them (65 % along descents,
+    # whose steps are smaller)
+    assert looked_at["fresh"] - looked_at["memo"] > 0.4 * looked_at["fresh, found clear"], looked_at
