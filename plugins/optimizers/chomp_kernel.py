@@ -70,20 +70,23 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
     waypoints innermost, so the kinematics run over all waypoints of a joint in one vector loop.
     """
     return (np.empty((S, 3, T)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
-            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)), *clearance_memo(T, S))
+            np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)), *clearance_memo(T, n, S))
 
 
-def clearance_memo(T: int, S: int) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's memo of clear sphere placements: slack V (T, S) and centre P (T, S, 3).
+def clearance_memo(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
+    """The kernel's memo of clear placements: slack V (T, S) and centre P (T, S, 3) of the spheres,
+    slack Vg (n, T) and centre Pg (n, 3, T) of the joints' sphere groups.
 
     ``V[t, s] > 0`` records that with its centre at ``P[t, s]`` sphere s at waypoint t was more
-    than ``eps + V[t, s]`` from every primitive, the target included. SDFs are 1-Lipschitz, so
-    while the centre stays within V of P the sphere still costs nothing, and the kernel skips its
-    primitives (the Verlet-list argument of molecular dynamics). Consecutive iterates of a descent
-    move most spheres by far less than their slack. The memo stays valid for any trajectory, but
-    only for one scene, robot and ``eps``: start it empty (V ≤ 0) for each field.
+    than ``eps + V[t, s]`` from every primitive, the target included; ``Vg[k, t] > 0`` that joint
+    k's group, centred at ``Pg[k, :, t]``, was more than ``eps + group radius + Vg[k, t]`` from
+    every primitive. SDFs are 1-Lipschitz, so while a centre stays within its slack of where it was
+    recorded the sphere still costs nothing (the group: none of its spheres does), and the kernel
+    skips its primitives (the Verlet-list argument of molecular dynamics). Consecutive iterates of
+    a descent move most spheres by far less than their slack. The memo stays valid for any
+    trajectory, but only for one scene, robot and ``eps``: start it empty (slack ≤ 0) for each field.
     """
-    return np.full((T, S), -1.0), np.empty((T, S, 3))
+    return np.full((T, S), -1.0), np.empty((T, S, 3)), np.full((n, T), -1.0), np.empty((n, 3, T))
 
 
 @njit(cache=True, inline="always", error_model="numpy")  # tiny: costs no compile time inlined
@@ -176,7 +179,7 @@ def obstacle_cost_and_gradient(
     group_center, group_radius, sphere_reach,
     box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
     target_cyl, sphere_allowed, approach, grad,
-    X, C, G, W, U, Ow, Zw, V, P,
+    X, C, G, W, U, Ow, Zw, V, P, Vg, Pg,
 ):
     """f_obs of trajectory ``xi`` (T, n); writes ∇f_obs into ``grad`` (T, n).
 
@@ -191,8 +194,8 @@ def obstacle_cost_and_gradient(
     the joint frame), ``sphere_reach`` (S,) is each sphere's distance from its group's centre plus
     its radius; ``box_bound`` / ``cyl_bound`` are the primitives' bounding-sphere radii about
     their centres; ``eps`` is the clearance of the potential. ``X .. Zw`` is the scratch space of
-    :func:`workspace` (any contents); ``V, P`` its memo of clear placements (:func:`clearance_memo`),
-    read and updated here.
+    :func:`workspace` (any contents); ``V, P, Vg, Pg`` its memo of clear placements
+    (:func:`clearance_memo`), read and updated here.
     """
     T, n = xi.shape
     S = sphere_radius.shape[0]
@@ -224,6 +227,22 @@ def obstacle_cost_and_gradient(
     near = np.empty((n, nb + nc, T))
     group_closest = np.empty((n, T))
     for k in range(n):
+        reach = group_radius[k] + eps
+        # the whole group still within its slack of a clear placement at every waypoint: nothing
+        # of it is looked at below (its distances are not read)
+        clear = True
+        for t in range(T):
+            slack = Vg[k, t]
+            m0 = centre[k, 0, t] - Pg[k, 0, t]
+            m1 = centre[k, 1, t] - Pg[k, 1, t]
+            m2 = centre[k, 2, t] - Pg[k, 2, t]
+            if not (slack > 0.0 and m0 * m0 + m1 * m1 + m2 * m2 < slack * slack):
+                clear = False
+                break
+        if clear:
+            for t in range(T):
+                group_closest[k, t] = np.inf
+            continue
         for b in range(nb):
             for t in range(T):
                 near[k, b, t] = box_distance(box_R, box_p, box_half, b, centre[k, 0, t], centre[k, 1, t],
@@ -237,6 +256,9 @@ def obstacle_cost_and_gradient(
             for b in range(nb + nc):
                 closest = min(closest, near[k, b, t])
             group_closest[k, t] = closest
+            Vg[k, t] = closest - reach - MEMO_MARGIN
+            for i in range(3):
+                Pg[k, i, t] = centre[k, i, t]
     # waypoints where sphere s costs something lie in [first[s], last[s]] (empty: first > last)
     first = np.full(S, T, dtype=np.int64)
     last = np.full(S, -1, dtype=np.int64)

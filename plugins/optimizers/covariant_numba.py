@@ -216,11 +216,11 @@ def _evaluate(xi, kernel, lam, w, g_obs, work):
     (parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
      sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
      target_cyl, sphere_allowed, approach) = kernel
-    X, C, G, W, U, Ow, Zw, V, P = work
+    X, C, G, W, U, Ow, Zw, V, P, Vg, Pg = work
     f_obs = obstacle_cost_and_gradient(
         xi, parent, placement, axis, sphere_joint, sphere_offset, sphere_radius, group_center, group_radius,
         sphere_reach, box_R, box_p, box_half, box_bound, cyl_R, cyl_p, cyl_r, cyl_hh, cyl_bound, eps,
-        target_cyl, sphere_allowed, approach, g_obs, X, C, G, W, U, Ow, Zw, V, P)
+        target_cyl, sphere_allowed, approach, g_obs, X, C, G, W, U, Ow, Zw, V, P, Vg, Pg)
     T, n = xi.shape
     s = 0.0
     for t in range(T - 1):
@@ -290,7 +290,7 @@ def scratch(xi, kernel, free_goal):
     # clearance memo (V ≤ 0), which the run's iterates then share
     work = (np.empty((S, 3, T)), np.empty((T, S)), np.empty((T, S, 3)), np.empty((T, S)),
             np.empty((T, S, 3)), np.empty((n, 3, T)), np.empty((n, 3, T)), np.full((T, S), -1.0),
-            np.empty((T, S, 3)))
+            np.empty((T, S, 3)), np.full((n, T), -1.0), np.empty((n, 3, T)))
     return work, np.empty((T, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty(5), np.empty((5, n))
 
 
