@@ -63,6 +63,43 @@ Runner = Callable[[str, np.ndarray], dict]
 """``runner(situation_id, init_trajectory) -> {"cost", "collision_free", "status", "run_key"}``
 (optionally ``"wall_s"``): run the suite's optimizer in that situation from the given trajectory."""
 
+
+
+class BatchRunner:
+    """A :data:`Runner` that can also optimise from many trajectories at once.
+
+    The pipeline's runner is one (:func:`harness.pipeline._trajectory_runner`): all of a method's
+    trajectory choices go into one experience build, which the run's executor spreads over its
+    workers, where runs one at a time would keep one worker busy and the others idle.
+    """
+
+    def run_many(self, requests: Sequence[tuple[str, np.ndarray]]) -> list[dict]:
+        """One result (as the :data:`Runner` returns it) per ``(situation_id, init_trajectory)``, in order."""
+        raise NotImplementedError
+
+    def __call__(self, situation_id: str, init_trajectory: np.ndarray) -> dict:
+        return self.run_many([(situation_id, init_trajectory)])[0]
+
+
+def runs_ahead(runner: Runner | None, choices: Sequence[tuple[str, Choice]]) -> Runner | None:
+    """``runner``, with the runs the ``(situation_id, choice)`` pairs' trajectories ask for done up
+    front in one batch when it is a :class:`BatchRunner`; those are then served from the batch (the
+    same results: every run is determined by its spec), anything else goes to ``runner``."""
+    if not isinstance(runner, BatchRunner):
+        return runner
+    requests = [(sid, np.asarray(c.init_trajectory, dtype=float)) for sid, c in choices
+                if c.init_trajectory is not None and c.row is None and c.probabilities is None]
+    if not requests:
+        return runner
+    done = {(sid, init.tobytes()): out for (sid, init), out in zip(requests, runner.run_many(requests), strict=True)}
+
+    def served(situation_id: str, init_trajectory: np.ndarray) -> dict:
+        out = done.get((situation_id, np.asarray(init_trajectory, dtype=float).tobytes()))
+        return runner(situation_id, init_trajectory) if out is None else out
+
+    return served
+
+
 Factory = Callable[..., Any]
 
 log = logging.getLogger("harness.evaluation")

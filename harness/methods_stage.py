@@ -64,6 +64,7 @@ from harness.evaluation import (
     as_method_run,
     goal_count_curve,
     loss_over_min_pct,
+    runs_ahead,
     score_choice,
     score_prepared,
     situation_rng,
@@ -325,6 +326,7 @@ def _validation_loss(choices: Sequence[Choice], situations: Sequence[ScoringSitu
     scored from the prepared arrays exactly as :func:`~harness.evaluation.score_choice` would, any
     other choice (a trajectory, a distribution) through ``score_choice`` itself."""
     losses = []
+    runner = runs_ahead(runner, [(s.situation_id, c) for s, c in zip(situations, choices, strict=True)])
     for s, choice in zip(situations, choices, strict=True):
         if choice.row is None:
             losses.append(score_choice(s.situation_id, s.frame, choice, runner)["loss_over_min_pct"])
@@ -340,6 +342,8 @@ def _validation_loss(choices: Sequence[Choice], situations: Sequence[ScoringSitu
 def _test_choices(outcome: FitOutcome, scoring: Sequence[ScoringSituation], runner: Runner | None) -> pd.DataFrame:
     """The choices table of a final fit: every test situation, in order, scored (as
     :func:`~harness.evaluation.choose_all` does); ``scoring`` is prepared once per experiment."""
+    offered = [s for s in scoring if s.reason is None]
+    runner = runs_ahead(runner, [(s.situation_id, c) for s, c in zip(offered, outcome.choices, strict=True)])
     rows, k = [], 0
     for s in scoring:
         if s.reason is not None:  # kept and counted, never silently dropped

@@ -19,6 +19,7 @@ import pandas as pd
 
 from harness.api import RUN_ERROR_STATUSES, GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
 from harness.errors import EXIT_FAILED, EXIT_OK, BadInputError
+from harness.evaluation import BatchRunner
 from harness.executors import Counting
 from harness.plugins import PluginManager, get_plugin_manager
 from harness.progress import StageProgress, Waiting, current_stage
@@ -365,27 +366,38 @@ def _fit_executor(executor):
     return executor
 
 
-def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor):
-    """Run the optimizer in a test situation from a given trajectory (nearest-neighbour baseline)."""
-    from harness.experience import build_experience, make_spec, optimizer_identity
+class _StoreRunner(BatchRunner):
+    """Run the optimizer in test situations from given trajectories (nearest-neighbour baseline),
+    through the store and the run's executor: a batch is one experience build."""
 
-    by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
-    grasp_height = suite.task.goal_set.grasp_height
-    identity = optimizer_identity(plugins, suite.optimizer.plugin, opt_params)
+    def __init__(self, worlds, suite: Suite, opt_params, plugins, store, executor):
+        from harness.experience import optimizer_identity
 
-    def run(situation_id: str, init: np.ndarray) -> dict:
-        w = by_id[situation_id]
-        init = np.asarray(init, dtype=float)
-        # the goal nearest the trajectory's end seeds the goal configuration of the problem
-        goal = min(w.goal_set.goals, key=lambda g: float(np.linalg.norm(np.asarray(g.q) - init[-1])))
-        spec = make_spec(w.situation, goal, grasp_height, suite.optimizer.plugin, opt_params, plugins, init=init,
-                         identity=identity)
-        rows, _ = build_experience([spec], store, executor, progress=False,
+        self.by_id = {w.situation.situation_id: w for ws in worlds.values() for w in ws}
+        self.suite, self.opt_params, self.plugins, self.store, self.executor = suite, opt_params, plugins, store, executor
+        self.identity = optimizer_identity(plugins, suite.optimizer.plugin, opt_params)
+
+    def run_many(self, requests):
+        from harness.experience import build_experience, make_spec
+
+        suite = self.suite
+        specs = []
+        for situation_id, init in requests:
+            w = self.by_id[situation_id]
+            init = np.asarray(init, dtype=float)
+            # the goal nearest the trajectory's end seeds the goal configuration of the problem
+            goal = min(w.goal_set.goals, key=lambda g: float(np.linalg.norm(np.asarray(g.q) - init[-1])))
+            specs.append(make_spec(w.situation, goal, suite.task.goal_set.grasp_height, suite.optimizer.plugin,
+                                   self.opt_params, self.plugins, init=init, identity=self.identity))
+        rows, _ = build_experience(specs, self.store, self.executor, progress=False,
                                    timeout_s=suite.execution.timeout_s, retries=suite.execution.retries)
-        row = rows.iloc[0]
-        return {"cost": float(row["cost"]), "collision_free": bool(row["collision_free"]),
-                "status": str(row["status"]), "run_key": str(row["run_key"]),
-                "wall_s": float(row["wall_s"])}  # evaluation records it as run_wall_s (issue 18)
+        return [{"cost": float(row.cost), "collision_free": bool(row.collision_free), "status": str(row.status),
+                 "run_key": str(row.run_key),
+                 "wall_s": float(row.wall_s)}  # evaluation records it as run_wall_s (issue 18)
+                for row in rows.itertuples(index=False)]
 
-    return run
+
+def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor) -> _StoreRunner:
+    """Run the optimizer in a test situation from a given trajectory (nearest-neighbour baseline)."""
+    return _StoreRunner(worlds, suite, opt_params, plugins, store, executor)
 

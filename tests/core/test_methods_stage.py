@@ -79,6 +79,29 @@ def test_a_broken_method_is_one_failed_row_and_the_others_keep_theirs(in_process
     assert set(nn.choices["run_key"]) >= {"nn:test/1"}
 
 
+def test_a_methods_trajectory_choices_are_run_in_one_batch(in_process):
+    """A batching runner (the pipeline's) gets every test situation of the trajectory-choosing
+    method in one call, so the run's executor can spread the runs over its workers, and the scores
+    are those of one run per call."""
+    from harness.evaluation import BatchRunner
+
+    class Counting(BatchRunner):
+        def __init__(self):
+            self.batches = []
+
+        def run_many(self, requests):
+            self.batches.append([sid for sid, _ in requests])
+            return [synthetic_runner(sid, init) for sid, init in requests]
+
+    runner = Counting()
+    train, validation, test = _tables()
+    batched = evaluate_experiment(_Experiment, _methods(), train, validation, test, runner, seed=5)
+    assert _comparable(batched) == _comparable(in_process)
+    nn = next(m for m in in_process.methods if m.method == "nearest_neighbour")
+    scored = nn.choices.loc[~nn.choices["excluded"].astype(bool), "situation_id"].tolist()
+    assert len(scored) >= 2 and runner.batches == [scored]
+
+
 def test_the_order_tasks_finish_in_does_not_matter(in_process):
     """Wave 1 assembled from outcomes arriving in reverse order gives the same curves."""
     train, validation, test = _tables()
