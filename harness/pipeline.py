@@ -100,9 +100,12 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
     store = Store.open(cache)
     reps: list[_Replication] = []
     # the render process, if pictures are drawn, lives until the outputs are written: they are
-    # drawn there while the driver writes the leaderboard and the figures (harness/offload.py)
+    # drawn there while the later replications run and the driver writes the leaderboard and the
+    # figures (harness/offload.py)
     with contextlib.ExitStack() as renders:
         try:
+            images = None
+            pictures = shard is None and suite.report.render and suite.report.figures
             with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
                 # the optimizer's kernels compile in the background while the goal sets are built
                 warm = KernelWarmUp(suite.optimizer.plugin, plugins.get("optimizers", suite.optimizer.plugin).origin,
@@ -113,6 +116,17 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
                             log.info("replication %d of %d", r + 1, suite.replications)
                         reps.append(_replicate(replication_suite(suite, r), r, robot, cache, store, ex, fresh, plugins,
                                                opt_params, feature_plugins, method_factories, stage, shard, warm))
+                        if r == 0 and pictures:
+                            from harness.report.pictures import report_images
+
+                            # pictures show situations of replication 0 (situation ids repeat across
+                            # replications): drawn in the render process while the other replications
+                            # run, they fill the moments a stage leaves a core idle instead of holding
+                            # up the end of the run; write_outputs records their drawing time as the
+                            # stage "renders"
+                            renders.enter_context(render_process())
+                            images = report_images(reps[0].worlds, reps[0].runs, reps[0].experiments, store,
+                                                   robot, suite)
                 finally:
                     warm.stop()
             if shard is not None:  # a CI-matrix shard stops after its slice of the experience
@@ -126,14 +140,6 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             # the files written, the figures and pictures waited for: a stage of its own on the terminal
             progress = renders.enter_context(StageProgress("outputs", unit="files"))
             renders.enter_context(current_stage(progress))
-            images = None
-            if suite.report.render and suite.report.figures:
-                from harness.report.pictures import report_images
-
-                # pictures show situations of replication 0 (situation ids repeat across replications);
-                # write_outputs records their drawing time as the stage "renders"
-                renders.enter_context(render_process())
-                images = report_images(first.worlds, first.runs, first.experiments, store, robot, suite)
             from harness.report.explore import collect_report_data  # report browser, OMPL progress
 
             report_data = collect_report_data(first.worlds, first.runs, first.experiments, store, robot, suite, images,
