@@ -10,7 +10,8 @@ members (``solve``; ``columns`` and ``compute``; ``fit`` and ``score`` or ``choo
 these optional members, each with the default that applies when a plugin does not define it. The
 core reads them only through the functions of this module (:func:`optimizer_warm_up`,
 :func:`optimizer_warm_up_parts`, :func:`optimizer_warm_up_numba_only`, :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
-:func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`check_plugin_params`), never
+:func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`learner_fit_signature`,
+:func:`learner_declares_fit_signature`, :func:`check_plugin_params`), never
 by probing plugins itself.
 
 ==========================  =========================  =========================================
@@ -47,6 +48,11 @@ learner ``predicts_cost``   ``False``                  the learner's scores are 
                                                        (Fig. 6 plots them against the true cost)
 learner ``predict_cost``    ``score``                  predicted final cost per row, read only when
                                                        ``predicts_cost`` is true
+learner ``fit_signature``   ``None`` (never shared)    ``learner.fit_signature()``, a hashable: two
+                                                       learners with equal signatures, fitted on the
+                                                       same table, choose alike and predict alike
+                                                       everywhere, so the validation search fits
+                                                       them once (harness/methods_stage.py)
 ==========================  =========================  =========================================
 """
 
@@ -427,6 +433,13 @@ class Learner(Estimator):
         scores = np.asarray(self.score(rows), dtype=float)
         return Choice(row=int(np.argmin(scores)))
 
+    def fit_signature(self) -> Any:
+        """A hashable naming the model this (unfitted) learner's ``fit`` makes of a table: equal for
+        two learners only if, fitted on the same table, they choose alike and predict alike in
+        every situation (e.g. a cost regressor's data-efficient variant truncating at the largest
+        cost and its vanilla variant). ``None``, the default: shared with no other learner."""
+        return None
+
 
 # --------------------------------------------------------------------------------------------
 # The optional members, read in one place (see the table in the module docstring)
@@ -495,6 +508,19 @@ def needs_outcomes(learner: Any) -> bool:
 def predicts_cost(learner: Any) -> bool:
     """Whether the learner's :func:`predict_cost` predicts final costs (default False)."""
     return bool(_member(learner, "predicts_cost", False))
+
+
+def learner_fit_signature(learner: Any) -> Any:
+    """The learner's :meth:`Learner.fit_signature` (default ``None``: its fit is shared with none)."""
+    hook = _member(learner, "fit_signature", None)
+    return hook() if callable(hook) else None
+
+
+def learner_declares_fit_signature(factory: Callable[..., Any]) -> bool:
+    """Whether a learner factory has a ``fit_signature`` of its own (not :class:`Learner`'s default):
+    only then does the core build its learners to ask (an unshared factory is called once per fit)."""
+    hook = _member(factory, "fit_signature", None)
+    return callable(hook) and hook is not Learner.fit_signature
 
 
 def predict_cost(learner: Any, rows: GoalTable) -> np.ndarray:

@@ -41,7 +41,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import Choice, GoalTable, learner_validation_criterion, needs_outcomes
+from harness.api import (
+    Choice,
+    GoalTable,
+    learner_declares_fit_signature,
+    learner_fit_signature,
+    learner_validation_criterion,
+    needs_outcomes,
+)
 from harness.evaluation import (
     CHOICE_COLUMNS,
     CRITERIA,
@@ -356,13 +363,15 @@ def _test_choices(outcome: FitOutcome, scoring: Sequence[ScoringSituation], runn
     return pd.DataFrame(rows, columns=list(CHOICE_COLUMNS))
 
 
-def _outcomes(tasks: list[FitTask], executor: Any) -> list[FitOutcome]:
-    """Run ``tasks`` (through ``executor``, else here) and hand their outcomes back in task order."""
+def _outcomes(tasks: list[FitTask], executor: Any, weights: Sequence[int] | None = None) -> list[FitOutcome]:
+    """Run ``tasks`` (through ``executor``, else here) and hand their outcomes back in task order;
+    each ticks the stage's progress by its weight (the grid points it answers, default 1)."""
     out: list[FitOutcome | None] = [None] * len(tasks)
+    weight = list(weights) if weights is not None else [1] * len(tasks)
     if executor is None:
         for i, task in enumerate(tasks):
             out[i] = run_fit_task(task)
-            advance(1, task.label if task.combo_index is None else f"{task.label}: validation search")
+            advance(weight[i], task.label if task.combo_index is None else f"{task.label}: validation search")
         return out  # type: ignore[return-value]
     from harness.executors import RunFailure
 
@@ -371,9 +380,44 @@ def _outcomes(tasks: list[FitTask], executor: Any) -> list[FitOutcome]:
         if isinstance(result, RunFailure):  # the worker died or the task could not travel
             last = result.message.strip().splitlines()[-1:] or [""]
             result = FitOutcome(error=f"{result.status}: {last[0]}", trace=result.message)
-        out[position[id(task)]] = result
-        advance(1, task.label if task.combo_index is None else f"{task.label}: validation search")
+        i = position[id(task)]
+        out[i] = result
+        advance(weight[i], task.label if task.combo_index is None else f"{task.label}: validation search")
     return out  # type: ignore[return-value]
+
+
+def _share_fits(wave: list[FitTask]) -> tuple[list[FitTask], dict[int, list[FitTask]]]:
+    """The grid points of ``wave`` whose learners declare the same fit (:func:`~harness.api.
+    learner_fit_signature`, e.g. a cost regressor's data-efficient variant at ``truncate_quantile
+    = 1`` and its vanilla variant at the same other parameters) fitted once.
+
+    Returns the tasks to run and, by position among them, the tasks each one also answers: the
+    same fit on the same training table, the same validation situations and seed give those
+    methods the very choices their own fit would (and the fit error, where one asks for it, from
+    the task that computes it: a task that needs the low-cost rows runs, the others ride along).
+    Final fits and tasks whose learner cannot be built are never shared.
+    """
+    groups: dict[Any, list[int]] = {}
+    for i, task in enumerate(wave):
+        if task.combo_index is None or not learner_declares_fit_signature(task.factory):
+            continue
+        try:
+            signature = learner_fit_signature(_build(task.factory, task.variant, task.params, task.combo))
+            hash(signature)
+        except Exception:  # noqa: BLE001 - the task itself reports a learner that cannot be built
+            continue
+        if signature is not None:
+            # the same training table and validation situations: the very objects (parcels) here
+            groups.setdefault((signature, id(task.train), id(task.offered), task.seed), []).append(i)
+    riders: dict[int, list[int]] = {}
+    for members in groups.values():
+        if len(members) > 1:
+            lead = next((i for i in members if wave[i].low_cost is not None), members[0])
+            riders[lead] = [i for i in members if i != lead]
+    skipped = {i for r in riders.values() for i in r}
+    kept = [i for i in range(len(wave)) if i not in skipped]
+    position = {i: k for k, i in enumerate(kept)}
+    return [wave[i] for i in kept], {position[lead]: [wave[i] for i in r] for lead, r in riders.items()}
 
 
 def _method_result(m: _Method, scoring: Sequence[ScoringSituation], runner: Runner | None) -> MethodResult:
@@ -498,13 +542,19 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
         except Exception as exc:  # noqa: BLE001 - a broken method must not cost the others their rows
             _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
 
+    wave1, shared = _share_fits(wave1)
+
     def settle_final(m: _Method, outcome: FitOutcome) -> None:
         if outcome.error is not None:
             _fail(m, outcome.error, outcome.trace, outcome.exception)
         else:
             m.final = outcome
 
-    for task, outcome in zip(wave1, _outcomes(wave1, executor)):
+    outcomes = _outcomes(wave1, executor, weights=[1 + len(shared.get(i, ())) for i in range(len(wave1))])
+    answered = [(task, outcome) for i, (task, outcome) in enumerate(zip(wave1, outcomes))
+                for task in (task, *shared.get(i, ()))]
+    answered.sort(key=lambda pair: (pair[0].method_index, pair[0].combo_index if pair[0].combo_index is not None else -1))
+    for task, outcome in answered:
         m = plan[task.method_index]
         if task.combo_index is None:
             settle_final(m, outcome)

@@ -201,6 +201,16 @@ class CostRegressor(GoalLearner):
         y, self.threshold_ = truncate_costs(cost, quantile)
         return X, y
 
+    def fit_signature(self) -> tuple:
+        """The class and its parameters, the data-efficient variant at ``truncate_quantile = 1`` as
+        the vanilla variant: clipping the costs at the largest one changes none (the same targets,
+        bit for bit), so the two fits are one model; ``threshold_`` alone differs, and no score
+        reads it."""
+        params = self.get_params()
+        if self.variant == "data_efficient" and self._truncate_quantile() == 1.0:
+            params.update(variant="vanilla", truncate_quantile=None)
+        return (type(self).__module__, type(self).__qualname__, tuple(sorted((k, repr(v)) for k, v in params.items())))
+
     def _truncate_quantile(self) -> float | None:
         q: Any = getattr(self, "truncate_quantile", None)
         if self.variant == "vanilla":

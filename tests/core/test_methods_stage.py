@@ -3,6 +3,7 @@ the same results whatever the executor, the worker count or the order tasks fini
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from harness.evaluation import MethodRun
@@ -188,3 +189,48 @@ def test_a_tasks_tables_travel_once_per_worker_not_with_every_task(tmp_path):
     with ProcessExecutor(workers=1) as ex:
         [(_, (rows, same))] = list(ex.run(_load_parcel, [blob]))
     assert rows == len(big.frame) and same
+
+
+def test_a_fit_two_grid_points_declare_alike_is_fitted_once_with_the_same_results(monkeypatch):
+    """The neural net's vanilla grid point (h, wd) and its data-efficient one (h, wd, q = 1) are one
+    fit (``fit_signature``): the validation search fits it once, and every curve, choice and
+    prediction is what a fit per grid point gives."""
+    import harness.methods_stage as stage
+    from harness.api import learner_grid
+
+    net = get_plugin_manager().get("learners", "neural_net").factory
+    fits: list[tuple] = []
+
+    def counted(**params):
+        learner = net(**params)
+        real_fit = learner.fit
+
+        def fit(table):
+            fits.append(learner.fit_signature())
+            return real_fit(table)
+
+        learner.fit = fit
+        return learner
+
+    counted.variants, counted.validation_criterion = net.variants, net.validation_criterion
+    counted.fit_signature = net.fit_signature  # the factory declares its fits' signatures
+    grid = {"hidden_size": [4, 8], "weight_decay": [1e-2]}
+    methods = [(counted, MethodRun("neural_net", "vanilla", {"max_iter": 20}, grid)),
+               (counted, MethodRun("neural_net", "data_efficient", {"max_iter": 20},
+                                   {**grid, "truncate_quantile": [0.5, 1.0]}))]
+    train, validation, test = _tables()
+    shared = evaluate_experiment(_Experiment, methods, train, validation, test, synthetic_runner, seed=5)
+    shared_fits = list(fits)
+    fits.clear()
+    monkeypatch.setattr(stage, "learner_fit_signature", lambda learner: None)  # a fit per grid point
+    separate = evaluate_experiment(_Experiment, methods, train, validation, test, synthetic_runner, seed=5)
+    assert _comparable(shared) == _comparable(separate)
+    # 2 + 4 grid points and 2 final fits; the two vanilla points ride on their q = 1 twins
+    assert len(fits) == 8 and len(shared_fits) == 6
+    assert sorted(map(repr, set(shared_fits))) == sorted(map(repr, set(fits)))
+    de = next(m for m in shared.methods if m.variant == "data_efficient")
+    assert [e["params"]["truncate_quantile"] for e in de.validation_curve] == [0.5, 1.0, 0.5, 1.0]
+    # the data-efficient points are ranked by their fit error, which the shared fit computed
+    assert {e["criterion"] for e in de.validation_curve} == {"low_cost_fit_error"}
+    assert all(np.isfinite(e["criterion_value"]) for e in de.validation_curve)
+    assert learner_grid(net, "data_efficient")["truncate_quantile"][-1] == 1.0  # the shipped grid has the twin
