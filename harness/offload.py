@@ -85,6 +85,30 @@ def submit_png(picture, situation, robot, width: int = 960, height: int = 720) -
     return done
 
 
+def _figures_png(arguments: bytes) -> dict[str, bytes]:
+    import pickle
+
+    from harness.report.figures import render_figures
+
+    experiments, board, runs, polar_situation, only = pickle.loads(arguments)
+    return render_figures(experiments, board, runs, polar_situation, only=only)
+
+
+def submit_figures(experiments, board, runs, polar_situation, only) -> Future | None:
+    """:func:`harness.report.figures.render_figures` of the figures named in ``only``, drawn in the
+    child process of the enclosing :func:`render_process` (a future of their PNGs), or ``None``
+    without one: then the caller draws them itself. The arguments are pickled here and now (the
+    pool's own thread would pickle them later, while the caller may be changing ``board``)."""
+    import pickle
+
+    pool = _POOL.get()
+    if pool is None:
+        return None
+    arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, runs, polar_situation, tuple(only)),
+                             protocol=pickle.HIGHEST_PROTOCOL)
+    return pool.submit(_figures_png, arguments)
+
+
 class PendingImages(Mapping):
     """PNG bytes by file name, each from a :func:`submit_png` future: the names are known at once,
     reading an image waits for it. ``wall_s``: from the first submission until the last image was
@@ -121,3 +145,7 @@ class PendingImages(Mapping):
 
     def __len__(self) -> int:
         return len(self._futures)
+
+    def done(self) -> bool:
+        """Whether every image is drawn (reading one would not wait)."""
+        return all(f.done() for f in self._futures.values())

@@ -378,23 +378,37 @@ def validation_searches(result: ExperimentResult) -> Figure | None:
 # --------------------------------------------------------------------------------------------
 # All of them
 # --------------------------------------------------------------------------------------------
+# the paper's figures, which write_outputs may have drawn in the render process while it draws the
+# per-experiment ones (harness/report/write.py)
+PAPER_FIGURES = ("fig9_left.png", "fig9_right.png", "fig8_similarity.png", "fig4_polar.png", "fig6_truncation.png")
+
+
 def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, Any],
-                   runs: pd.DataFrame | None, polar_situation: str | None) -> dict[str, bytes]:
-    """Every figure whose data exists, as ``{file name: PNG bytes}``."""
+                   runs: pd.DataFrame | None, polar_situation: str | None,
+                   only: Sequence[str] | None = None, skip: Sequence[str] = ()) -> dict[str, bytes]:
+    """Every figure whose data exists, as ``{file name: PNG bytes}`` (those named in ``only``, if
+    given, and not in ``skip``)."""
     if runs is not None and "replication" in runs.columns:  # situation ids repeat across replications
         runs = runs[runs["replication"] == 0]
     rows = {e["name"]: e["rows"] for e in board["experiments"]}
     main = [(e.name, rows[e.name]) for e in experiments if e.similarity is None]
     similar = [(float(e.similarity), e.name, rows[e.name]) for e in experiments if e.similarity is not None]
-    figures: dict[str, Figure | None] = {
-        "fig9_left.png": fig9_left(main),
-        "fig9_right.png": fig9_right([(e.name, e.goal_count_curve) for e in experiments]),
-        "fig8_similarity.png": fig8_similarity(similar),
-        "fig4_polar.png": fig4_polar(runs, polar_situation) if polar_situation else None,
-        "fig6_truncation.png": next((f for f in (fig6_truncation(e) for e in experiments) if f is not None), None),
+    drawers: dict[str, Any] = {  # each drawn only if asked for
+        "fig9_left.png": lambda: fig9_left(main),
+        "fig9_right.png": lambda: fig9_right([(e.name, e.goal_count_curve) for e in experiments]),
+        "fig8_similarity.png": lambda: fig8_similarity(similar),
+        "fig4_polar.png": lambda: fig4_polar(runs, polar_situation) if polar_situation else None,
+        "fig6_truncation.png": lambda: next((f for f in (fig6_truncation(e) for e in experiments) if f is not None),
+                                            None),
     }
     for e in experiments:
-        figures[f"paired_{e.name}.png"] = paired_win_rates(e.name, rows[e.name])
-        figures[f"validation_{e.name}.png"] = validation_searches(e)
-    return {name: png_bytes(fig) for name, fig in figures.items() if fig is not None}
+        drawers[f"paired_{e.name}.png"] = lambda e=e: paired_win_rates(e.name, rows[e.name])
+        drawers[f"validation_{e.name}.png"] = lambda e=e: validation_searches(e)
+    out = {}
+    for name, draw in drawers.items():
+        if (only is None or name in only) and name not in skip:
+            fig = draw()
+            if fig is not None:
+                out[name] = png_bytes(fig)
+    return out
 

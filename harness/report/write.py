@@ -11,7 +11,7 @@ from typing import Mapping, Sequence
 import pandas as pd
 
 from harness.evaluation import ExperimentResult
-from harness.offload import PendingImages
+from harness.offload import PendingImages, submit_figures
 from harness.progress import advance
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
@@ -102,6 +102,14 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     out.mkdir(parents=True, exist_ok=True)
     report = suite.report
     board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
+    # the paper's figures go to the render process when its pictures are drawn already (a suite of
+    # several replications submits them after the first): drawn there while this process writes
+    # the tables and draws the per-experiment figures, the same PNGs in half the time
+    offloaded = None
+    if figures and report.figures and (not isinstance(extra_images, PendingImages) or extra_images.done()):
+        from harness.report.figures import PAPER_FIGURES
+
+        offloaded = submit_figures(experiments, board, runs, _polar_situation(suite), PAPER_FIGURES)
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))
@@ -124,7 +132,14 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         from harness.report.figures import render_figures
 
         advance(0, "figures")
-        images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
+        if offloaded is None:
+            images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
+        else:
+            from harness.report.figures import PAPER_FIGURES
+
+            mine = render_figures(experiments, board, runs, _polar_situation(suite), skip=PAPER_FIGURES)
+            images.update(offloaded.result())  # in render_figures' own order: the paper's come first
+            images.update(mine)
     if extra_images:
         advance(0, "pictures")
     for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here

@@ -61,3 +61,39 @@ def test_a_wait_for_the_pictures_is_named_and_comes_after_every_table(tmp_path, 
     assert "report.html" not in waited[0]
     assert any("(pictures)" in line for line in out.getvalue().splitlines())
     assert (run / "figures" / "fig7_main.png").read_bytes() == PNG
+
+
+def test_the_paper_figures_are_drawn_in_the_render_process_once_its_pictures_are_done(
+        tmp_path, tables, main_experiment, dataset, monkeypatch):
+    """With the pictures drawn already (a suite of several replications submits them early), the
+    render process draws the paper's figures while the driver writes the tables and draws the
+    per-experiment ones: the same files, byte for byte, as when the driver draws them all."""
+    import harness.report.write as write
+    from harness.offload import render_process
+
+    suite, path = make_suite(tmp_path)
+    runs = runs_table(*tables.values())
+    write_outputs(tmp_path / "alone", suite, path, [main_experiment], runs, None, dataset)
+    offloaded = []
+    real_submit = write.submit_figures
+
+    def submit(*args):
+        future = real_submit(*args)
+        offloaded.append(future)
+        return future
+
+    monkeypatch.setattr(write, "submit_figures", submit)
+    done: Future = Future()
+    done.set_result(PNG)
+    pictures = PendingImages()
+    pictures.add("fig7_main.png", done)
+    with render_process():
+        write_outputs(tmp_path / "split", suite, path, [main_experiment], runs, None, dataset, extra_images=pictures)
+    assert len(offloaded) == 1 and offloaded[0] is not None
+    drawn_there = offloaded[0].result()
+    assert drawn_there and set(drawn_there) <= {"fig9_left.png", "fig9_right.png", "fig8_similarity.png",
+                                                "fig4_polar.png", "fig6_truncation.png"}
+    alone = {p.name: p.read_bytes() for p in (tmp_path / "alone" / "figures").iterdir()}
+    split = {p.name: p.read_bytes() for p in (tmp_path / "split" / "figures").iterdir()}
+    assert split.pop("fig7_main.png") == PNG
+    assert split == alone and len(alone) > len(drawn_there)
