@@ -11,7 +11,8 @@ these optional members, each with the default that applies when a plugin does no
 core reads them only through the functions of this module (:func:`optimizer_warm_up`,
 :func:`optimizer_warm_up_parts`, :func:`optimizer_warm_up_numba_only`, :func:`optimizer_n_waypoints`, :func:`learner_variants`, :func:`learner_grid`,
 :func:`needs_outcomes`, :func:`predicts_cost`, :func:`predict_cost`, :func:`learner_fit_signature`,
-:func:`learner_declares_fit_signature`, :func:`check_plugin_params`), never
+:func:`learner_declares_fit_signature`, :func:`optimizer_params`, :func:`result_extras`,
+:func:`check_plugin_params`), never
 by probing plugins itself.
 
 ==========================  =========================  =========================================
@@ -33,6 +34,11 @@ optimizer ``n_waypoints``   ``64``                     T of the trajectories ``s
                                                        features' straight lines have as many rows
 optimizer ``version``       ``"0"``                    part of every cache key: bump it when the
                                                        results change
+optimizer ``get_params``    the suite's parameters     every parameter, defaults included, for the
+                                                       cache key (:class:`Estimator` has it)
+result ``message``,         ``""``, the trajectory's   what :class:`OptimizerResult` has beyond the
+``goal``, ``wall_s``,       last row, the harness's    trajectory, costs, status, iterations and
+``cost_history``            clock, none                ``collision_free``
 optimizer or feature        nothing checked            ``instance.check_params()`` raises
 ``check_params``                                       ``ValueError`` naming a parameter whose value
                                                        is unusable; ``harness validate`` calls it on
@@ -60,7 +66,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -476,6 +482,27 @@ def check_plugin_params(instance: Any) -> None:
 def optimizer_n_waypoints(optimizer: Any) -> int:
     """T of the trajectories an optimizer instance returns (default 64)."""
     return int(_member(optimizer, "n_waypoints", Optimizer.n_waypoints))
+
+
+def optimizer_params(optimizer: Any, given: Mapping[str, Any]) -> dict[str, Any]:
+    """All of an optimizer instance's parameters, defaults included (``get_params(deep=False)``, as
+    :class:`Estimator` has it), so a changed default changes the cache key even if the plugin forgot
+    to bump its version; without ``get_params`` (or when it raises), the parameters ``given``."""
+    get_params = _member(optimizer, "get_params", None)
+    if not callable(get_params):
+        return dict(given)
+    try:
+        return dict(get_params(deep=False))
+    except Exception:  # noqa: BLE001 - a plugin without sklearn-style params keys on what it was given
+        return dict(given)
+
+
+def result_extras(result: Any) -> dict[str, Any]:
+    """The members of an optimizer's result that a plugin's own result type may lack, with their
+    defaults: ``message`` (``""``), ``goal`` (``None``: the trajectory's last row), ``wall_s``
+    (``None``: the harness's own clock) and ``cost_history`` (``None``)."""
+    return {"message": str(_member(result, "message", "") or ""), "goal": _member(result, "goal", None),
+            "wall_s": _member(result, "wall_s", None), "cost_history": _member(result, "cost_history", None)}
 
 
 def optimizer_version(optimizer: Any) -> str:

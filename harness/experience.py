@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from harness.api import FAILED_STATUSES, STATUSES, Problem, optimizer_version, optimizer_warm_up
+from harness.api import FAILED_STATUSES, STATUSES, Problem, optimizer_version, optimizer_warm_up, result_extras
+from harness.api import optimizer_params as optimizer_params_of
 from harness.executors import Executor, RunFailure
 from harness.progress import ExperienceProgress
 from harness.store import RUN_COLUMNS, STORE_SCHEMA, Artifact, ArtifactWriter, Store
@@ -160,18 +161,6 @@ class ExperienceSummary:
     quarantined: list[str] = field(default_factory=list)  # damaged store entries set aside
 
 
-def _effective_params(optimizer: Any, given: dict) -> dict:
-    """All parameters, defaults included, so a changed default changes the key even if the
-    plugin forgot to bump its version."""
-    get_params = getattr(optimizer, "get_params", None)
-    if get_params is None:
-        return dict(given)
-    try:
-        return dict(get_params(deep=False))
-    except Exception:  # noqa: BLE001 - a plugin without sklearn-style params keys on what it was given
-        return dict(given)
-
-
 @dataclass(frozen=True)
 class OptimizerIdentity:
     """What a run key records of its optimizer: the plugin's name and origin, its version, and all
@@ -194,7 +183,7 @@ def optimizer_identity(plugins, optimizer_name: str, optimizer_params: dict) -> 
     entry = plugins.get("optimizers", optimizer_name)
     optimizer = entry.factory(**optimizer_params)
     return OptimizerIdentity(optimizer_name, dict(optimizer_params), entry.origin, optimizer_version(optimizer),
-                             _effective_params(optimizer, optimizer_params))
+                             optimizer_params_of(optimizer, optimizer_params))
 
 
 def make_spec(situation, goal, grasp_height: float, optimizer_name: str, optimizer_params: dict,
@@ -401,7 +390,8 @@ def warm_up_run(spec: RunSpec) -> None:
 
 
 def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
-    error = str(getattr(result, "message", "") or "")
+    extras = result_extras(result)
+    error = extras["message"]
     traj = None
     try:
         traj = np.array(result.trajectory, dtype=np.float64)
@@ -418,8 +408,7 @@ def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
     if not (math.isfinite(cost) and np.isfinite(traj).all()):
         status = "diverged"
         error = error or f"non-finite cost {cost!r} or trajectory"
-    goal = np.asarray(getattr(result, "goal", None) if getattr(result, "goal", None) is not None else traj[-1],
-                      dtype=float)
+    goal = np.asarray(extras["goal"] if extras["goal"] is not None else traj[-1], dtype=float)
     final_yaw = math.nan
     if region is not None and np.isfinite(goal).all():
         try:
@@ -429,10 +418,10 @@ def _outcome(spec: RunSpec, result, robot, region, t0: float) -> RunOutcome:
     row = _row(
         spec, final_yaw=final_yaw, goal_q=json.dumps([float(x) for x in goal]), cost=cost, cost_prior=prior,
         cost_obstacle=obstacle, status=status, iterations=int(result.iterations),
-        wall_s=float(getattr(result, "wall_s", time.perf_counter() - t0)),
+        wall_s=float(extras["wall_s"] if extras["wall_s"] is not None else time.perf_counter() - t0),
         collision_free=bool(result.collision_free) and status not in FAILED_STATUSES, error=error,
     )
-    history = getattr(result, "cost_history", None)
+    history = extras["cost_history"]
     return RunOutcome(spec.key, row, traj, None if history is None else np.asarray(history, dtype=float))
 
 
