@@ -551,9 +551,11 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
             m.final = outcome
 
     outcomes = _outcomes(wave1, executor, weights=[1 + len(shared.get(i, ())) for i in range(len(wave1))])
-    answered = [(task, outcome) for i, (task, outcome) in enumerate(zip(wave1, outcomes))
-                for task in (task, *shared.get(i, ()))]
-    answered.sort(key=lambda pair: (pair[0].method_index, pair[0].combo_index if pair[0].combo_index is not None else -1))
+    # every grid point with its outcome (a shared fit's for each point it answers), in the order
+    # wave 1 was planned in: method by method, each one's grid in order
+    answered = [(task, outcome) for i, (lead, outcome) in enumerate(zip(wave1, outcomes))
+                for task in (lead, *shared.get(i, ()))]
+    answered.sort(key=lambda pair: (pair[0].method_index, -1 if pair[0].combo_index is None else pair[0].combo_index))
     for task, outcome in answered:
         m = plan[task.method_index]
         if task.combo_index is None:
