@@ -15,6 +15,9 @@ suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default
   (``tests/optimizers/frozen_kernel.py``, the kernel before the waypoint-vectorised restructure;
   the same bits, tested), per call on the straight lines and on the runs' final trajectories,
   the two alternated in one process so that other load hits both alike.
+- ``test_clearance_memo_along_descents``: the obstacle kernel along the recorded iterates of the
+  benchmark's descents with its memo of clear placements kept between calls (as a descent keeps it)
+  against the memo emptied before every call, alternated in one process.
 - ``test_numba_cold_start``: a fresh process compiling every kernel into an empty cache, against
   one loading them from the cache.
 
@@ -220,6 +223,55 @@ def test_obstacle_kernel_against_frozen(benchmark, setup):
     benchmark.extra_info["new_over_frozen"] = RESULTS["kernel_ratio"]
 
 
+def test_clearance_memo_along_descents(benchmark, setup):
+    """The obstacle kernel along the iterates of the benchmark's descents (recorded once), with its
+    memo of clear placements kept from call to call as a descent keeps it (the fast path), against
+    the same kernel with the memo emptied before every call (the plain reference: every sphere in
+    reach looked at), alternated in one process. The same bits either way (tested,
+    tests/optimizers/test_kernel_bits.py)."""
+    from harness_plugins.optimizers.chomp_kernel import obstacle_cost_and_gradient, workspace
+
+    opt, field, robot = setup["optimizer"], setup["field"], setup["robot"]
+    recorded = []
+    for p in setup["problems"]:
+        iterates = []
+
+        def recording(xi, iterates=iterates):
+            iterates.append(np.ascontiguousarray(xi).copy())
+            return field(xi)
+
+        GoalSetChomp(fused=False).descend(p, opt.initial_trajectory(p), field=recording)
+        recorded.append(iterates)
+    S = len(robot.chain.sphere_radius)
+    calls = sum(len(r) for r in recorded)
+
+    def sweep(keep_memo: bool) -> None:
+        for iterates in recorded:
+            T, n = iterates[0].shape
+            work, grad = workspace(T, n, S), np.empty((T, n))
+            V, Vg = work[7], work[9]  # the slacks of clearance_memo: <= 0 is an empty memo
+            for xi in iterates:
+                if not keep_memo:
+                    V.fill(-1.0)
+                    Vg.fill(-1.0)
+                obstacle_cost_and_gradient(xi, *field.args, grad, *work)
+
+    benchmark.pedantic(sweep, args=(True,), rounds=10, iterations=1, warmup_rounds=1)
+    kept, emptied = [], []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        sweep(False)
+        t1 = time.perf_counter()
+        sweep(True)
+        t2 = time.perf_counter()
+        emptied.append((t1 - t0) / calls)
+        kept.append((t2 - t1) / calls)
+    RESULTS["memo_kept"], RESULTS["memo_emptied"] = float(np.median(kept)), float(np.median(emptied))
+    RESULTS["memo_ratio"] = float(np.median(np.array(kept) / np.array(emptied)))
+    RESULTS["memo_calls"] = calls
+    benchmark.extra_info["kept_over_emptied"] = RESULTS["memo_ratio"]
+
+
 _COLD = """
 import time
 t0 = time.perf_counter()
@@ -293,6 +345,10 @@ def _summary(tr):
         lines.append(f"  obstacle kernel per call (FastObstacleCost, Python call included): {1e6 * RESULTS['kernel_new']:.1f} us "
                      f"against {1e6 * RESULTS['kernel_frozen']:.1f} us for the frozen pre-restructure kernel, alternated: "
                      f"new/frozen {RESULTS['kernel_ratio']:.3f}")
+    if "memo_ratio" in RESULTS:
+        lines.append(f"  the kernel's clearance memo along the descents ({RESULTS['memo_calls']} calls, Python call "
+                     f"included): {1e6 * RESULTS['memo_kept']:.1f} us kept against {1e6 * RESULTS['memo_emptied']:.1f} us "
+                     f"emptied before every call, alternated: kept/emptied {RESULTS['memo_ratio']:.3f}")
     if "cold_first_call" in RESULTS:
         lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
                      f"from the cache {RESULTS['warm_first_call']:.2f} s")
