@@ -63,7 +63,7 @@ def workspace(T: int, n: int, S: int) -> tuple[np.ndarray, ...]:
     """Scratch arrays of :func:`obstacle_cost_and_gradient` for T waypoints, n joints, S spheres:
     sphere centres X (S, 3, T), costs C (T, S), cost gradients G (T, S, 3), arc-length weights
     W (T, S), unit tangents U (T, S, 3), joint origins O and axes Z (n, 3, T), then the clearance
-    memo V, P (:func:`clearance_memo`, empty).
+    memo V, P, Vg, Pg (:func:`clearance_memo`, empty).
 
     Allocated once per (T, n, S) and reused: fresh ~300 kB buffers on every call cost more than
     the kinematics (large allocations come back from the OS as new pages). X, O and Z keep the
