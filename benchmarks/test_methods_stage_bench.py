@@ -1,5 +1,6 @@
 """The methods stage through the run's executor (issue 19 item 3): every built-in learner and
-baseline with its validation grid (135 fits) on a synthetic experiment of ``HARNESS_BENCH_SITUATIONS``
+baseline with its validation grid (135 grid points and final fits; 126 fits, since the neural
+net's vanilla points share their data-efficient twins' fits) on a synthetic experiment of ``HARNESS_BENCH_SITUATIONS``
 (default 20) training, validation and test situations of 12–16 goals and 6 features, through 1 and
 2 process workers.
 
