@@ -102,14 +102,16 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     out.mkdir(parents=True, exist_ok=True)
     report = suite.report
     board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
+    draw_figures, polar = figures and report.figures, _polar_situation(suite)
     # the paper's figures go to the render process when its pictures are drawn already (a suite of
     # several replications submits them after the first): drawn there while this process writes
     # the tables and draws the per-experiment figures, the same PNGs in half the time
     offloaded = None
-    if figures and report.figures and (not isinstance(extra_images, PendingImages) or extra_images.done()):
-        from harness.report.figures import PAPER_FIGURES
+    if draw_figures:
+        from harness.report.figures import PAPER_FIGURES, render_figures  # matplotlib: only to draw
 
-        offloaded = submit_figures(experiments, board, runs, _polar_situation(suite), PAPER_FIGURES)
+        if not isinstance(extra_images, PendingImages) or extra_images.done():
+            offloaded = submit_figures(experiments, board, runs, polar, PAPER_FIGURES)
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))
@@ -128,18 +130,12 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
             _atomic_write(out / "ompl" / f"{name}.log", text)
 
     images: dict[str, bytes] = {}
-    if figures and report.figures:
-        from harness.report.figures import render_figures
-
+    if draw_figures:
         advance(0, "figures")
-        if offloaded is None:
-            images.update(render_figures(experiments, board, runs, _polar_situation(suite)))
-        else:
-            from harness.report.figures import PAPER_FIGURES
-
-            mine = render_figures(experiments, board, runs, _polar_situation(suite), skip=PAPER_FIGURES)
+        mine = render_figures(experiments, board, runs, polar, skip=PAPER_FIGURES if offloaded else ())
+        if offloaded is not None:
             images.update(offloaded.result())  # in render_figures' own order: the paper's come first
-            images.update(mine)
+        images.update(mine)
     if extra_images:
         advance(0, "pictures")
     for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here
