@@ -64,11 +64,10 @@ Runner = Callable[[str, np.ndarray], dict]
 (optionally ``"wall_s"``): run the suite's optimizer in that situation from the given trajectory."""
 
 
-
 class BatchRunner:
     """A :data:`Runner` that can also optimise from many trajectories at once.
 
-    The pipeline's runner is one (:func:`harness.pipeline._trajectory_runner`): all of a method's
+    The pipeline's runner is one (:class:`harness.pipeline._StoreRunner`): all of a method's
     trajectory choices go into one experience build, which the run's executor spreads over its
     workers, where runs one at a time would keep one worker busy and the others idle.
     """

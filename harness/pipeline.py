@@ -264,7 +264,7 @@ def _replicate(suite: Suite, replication: int, robot, cache: Path, store, ex, fr
         on=["situation_id", "yaw_index"], how="left", validate="one_to_one",
     )
     stage(_stage_name("features", replication))
-    runner = _trajectory_runner(worlds, suite, opt_params, plugins, store, ex)
+    runner = _StoreRunner(worlds, suite, opt_params, plugins, store, ex)
     experiments = [
         _run_experiment(exp, suite, table, plugins, method_factories, runner, store, replication, ex)
         for exp in suite.experiments
@@ -401,9 +401,3 @@ class _StoreRunner(BatchRunner):
                  "run_key": str(row.run_key),
                  "wall_s": float(row.wall_s)}  # evaluation records it as run_wall_s (issue 18)
                 for row in rows.itertuples(index=False)]
-
-
-def _trajectory_runner(worlds, suite: Suite, opt_params, plugins, store, executor) -> _StoreRunner:
-    """Run the optimizer in a test situation from a given trajectory (nearest-neighbour baseline)."""
-    return _StoreRunner(worlds, suite, opt_params, plugins, store, executor)
-
