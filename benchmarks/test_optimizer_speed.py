@@ -209,18 +209,26 @@ def test_obstacle_kernel_against_frozen(benchmark, setup):
             kernel(xi)
 
     benchmark.pedantic(sweep, args=(field,), rounds=50, iterations=1, warmup_rounds=2)
-    new_times, old_times = [], []
-    for _ in range(30):
-        t0 = time.perf_counter()
-        sweep(frozen)
-        t1 = time.perf_counter()
-        sweep(field)
-        t2 = time.perf_counter()
-        old_times.append((t1 - t0) / len(trajectories))
-        new_times.append((t2 - t1) / len(trajectories))
-    RESULTS["kernel_new"], RESULTS["kernel_frozen"] = float(np.median(new_times)), float(np.median(old_times))
-    RESULTS["kernel_ratio"] = float(np.median(np.array(new_times) / np.array(old_times)))
+    RESULTS["kernel_new"], RESULTS["kernel_frozen"], RESULTS["kernel_ratio"] = _alternated(
+        lambda: sweep(field), lambda: sweep(frozen), rounds=30, per=len(trajectories))
     benchmark.extra_info["new_over_frozen"] = RESULTS["kernel_ratio"]
+
+
+def _alternated(fast, reference, rounds: int, per: int) -> tuple[float, float, float]:
+    """``reference()`` then ``fast()``, ``rounds`` times in turn in this process (so that other load
+    hits both alike): the median time of each per one of its ``per`` calls, and the median of
+    their ratio fast/reference."""
+    fast_times, reference_times = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        reference()
+        t1 = time.perf_counter()
+        fast()
+        t2 = time.perf_counter()
+        reference_times.append((t1 - t0) / per)
+        fast_times.append((t2 - t1) / per)
+    ratio = np.median(np.array(fast_times) / np.array(reference_times))
+    return float(np.median(fast_times)), float(np.median(reference_times)), float(ratio)
 
 
 def test_clearance_memo_along_descents(benchmark, setup):
@@ -257,17 +265,8 @@ def test_clearance_memo_along_descents(benchmark, setup):
                 obstacle_cost_and_gradient(xi, *field.args, grad, *work)
 
     benchmark.pedantic(sweep, args=(True,), rounds=10, iterations=1, warmup_rounds=1)
-    kept, emptied = [], []
-    for _ in range(10):
-        t0 = time.perf_counter()
-        sweep(False)
-        t1 = time.perf_counter()
-        sweep(True)
-        t2 = time.perf_counter()
-        emptied.append((t1 - t0) / calls)
-        kept.append((t2 - t1) / calls)
-    RESULTS["memo_kept"], RESULTS["memo_emptied"] = float(np.median(kept)), float(np.median(emptied))
-    RESULTS["memo_ratio"] = float(np.median(np.array(kept) / np.array(emptied)))
+    RESULTS["memo_kept"], RESULTS["memo_emptied"], RESULTS["memo_ratio"] = _alternated(
+        lambda: sweep(True), lambda: sweep(False), rounds=10, per=calls)
     RESULTS["memo_calls"] = calls
     benchmark.extra_info["kept_over_emptied"] = RESULTS["memo_ratio"]
 
