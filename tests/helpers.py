@@ -62,6 +62,30 @@ def write_suite(directory, text: str, name: str = "suite.yaml") -> Path:
     return path
 
 
+def tiny_panda_suite(name: str, replications: int = 1, report: str = "{figures: false}") -> str:
+    """A real pipeline suite small enough for a test (2 + 2 situations, 8 yaws, 16 waypoints, 20
+    iterations, two learners): the YAML text, for :func:`write_suite`."""
+    return textwrap.dedent(f"""\
+        name: {name}
+        robot: panda
+        replications: {replications}
+        task:
+          goal_set: {{yaw_samples: 8}}
+        optimizer:
+          plugin: goalset_chomp
+          params: {{n_waypoints: 16, max_iterations: 20}}
+        splits:
+          train: {{count: 2, seed: 101}}
+          test: {{count: 2, seed: 303}}
+        experiments:
+          - {{name: main, train: train, test: test}}
+        methods:
+          - {{learner: linear_regression}}
+          - {{learner: oracle}}
+        report: {report}
+        """)
+
+
 def leaderboard_results(board: dict) -> list:
     """The leaderboard's numbers without its timings (``fit_s``, ``choose_ms``, ...): what two runs of
     the same suite must agree on."""

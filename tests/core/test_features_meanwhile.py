@@ -14,26 +14,9 @@ from harness.errors import BadInputError
 from harness.pipeline import run_suite
 from harness.store import Store
 
-from tests.helpers import write_suite
+from tests.helpers import tiny_panda_suite, write_suite
 
-SUITE = """\
-name: features-meanwhile
-robot: panda
-task:
-  goal_set: {yaw_samples: 8}
-optimizer:
-  plugin: goalset_chomp
-  params: {n_waypoints: 16, max_iterations: 20}
-splits:
-  train: {count: 2, seed: 101}
-  test: {count: 2, seed: 303}
-experiments:
-  - {name: main, train: train, test: test}
-methods:
-  - {learner: linear_regression}
-  - {learner: oracle}
-report: {figures: false}
-"""
+SUITE = tiny_panda_suite("features-meanwhile")
 
 
 @pytest.fixture

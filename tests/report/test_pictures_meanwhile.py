@@ -7,27 +7,10 @@ from __future__ import annotations
 import harness.pipeline
 import harness.report.pictures
 from harness.pipeline import run_suite
-from tests.helpers import write_suite
+from tests.helpers import tiny_panda_suite, write_suite
 
-SUITE = """\
-name: pictures-meanwhile
-robot: panda
-replications: 2
-task:
-  goal_set: {yaw_samples: 8}
-optimizer:
-  plugin: goalset_chomp
-  params: {n_waypoints: 16, max_iterations: 20}
-splits:
-  train: {count: 2, seed: 101}
-  test: {count: 2, seed: 303}
-experiments:
-  - {name: main, train: train, test: test}
-methods:
-  - {learner: linear_regression}
-  - {learner: oracle}
-report: {figures: true, render: true, bootstrap: 50}
-"""
+SUITE = tiny_panda_suite("pictures-meanwhile", replications=2,
+                        report="{figures: true, render: true, bootstrap: 50}")
 
 
 def test_the_pictures_of_replication_0_are_submitted_before_replication_1_starts(monkeypatch, tmp_path):
