@@ -6,7 +6,9 @@ net's vanilla points share their data-efficient twins' fits) on a synthetic expe
 
 Workers are started and have imported the learners (scikit-learn, torch) before the clock starts,
 as in a run, where the experience stage started them. The speed-up 1 → 2 workers is the ratio of
-two medians from one session (``extra_info``); never asserted.
+two medians from one session (``extra_info``); never asserted. The host's speed drifts between
+the two blocks of rounds, so :func:`test_methods_stage_one_and_two_workers_alternated` times 1 and
+2 workers in turn, both pools warm, and reports the median of the per-round ratios as well.
 
 Run with ``python -m pytest benchmarks/test_methods_stage_bench.py --benchmark-only -s``.
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 
 import pytest
 
@@ -26,6 +29,7 @@ from harness.methods_stage import evaluate_experiment
 from harness.plugins import get_plugin_manager
 
 ROUNDS = int(os.environ.get("HARNESS_BENCH_ROUNDS", "2"))
+ALTERNATED_ROUNDS = int(os.environ.get("HARNESS_BENCH_ALTERNATED_ROUNDS", "4"))
 N_SITUATIONS = int(os.environ.get("HARNESS_BENCH_SITUATIONS", "20"))
 RESULTS: dict[str, float] = {}
 
@@ -87,3 +91,33 @@ def test_methods_stage_process_workers(benchmark, experiment, workers):
         print(f"\nmethods stage ({len(experiment[3])} methods, {N_SITUATIONS} situations a split): 1 worker "
               f"{RESULTS['process-1']:.2f} s, 2 workers {RESULTS['process-2']:.2f} s: {ratio:.2f}x from 1 to 2 "
               f"(load {os.getloadavg()[0]:.1f})")
+
+
+def test_methods_stage_one_and_two_workers_alternated(benchmark, experiment):
+    """1 worker, then 2 workers, ``HARNESS_BENCH_ALTERNATED_ROUNDS`` times in turn (both pools
+    started and warm before the clock starts), so that the host's drift hits both alike: the
+    median of each and the median of the per-round speed-ups (``extra_info``); the benchmark's
+    own timing is of the 2-worker rounds."""
+    one, two = [], []
+    with make_executor("process", workers=1) as ex1, make_executor("process", workers=2) as ex2:
+        _run(experiment, ex1)
+        _run(experiment, ex2)
+
+        def alternate():
+            t0 = time.perf_counter()
+            _run(experiment, ex1)
+            t1 = time.perf_counter()
+            result = _run(experiment, ex2)
+            one.append(t1 - t0)
+            two.append(time.perf_counter() - t1)
+            return result
+
+        result = benchmark.pedantic(alternate, rounds=ALTERNATED_ROUNDS, iterations=1)
+    assert all(m.error is None for m in result.methods), [m.error for m in result.methods if m.error]
+    ratios = sorted(a / b for a, b in zip(one, two))
+    median = ratios[len(ratios) // 2] if len(ratios) % 2 else sum(ratios[len(ratios) // 2 - 1:][:2]) / 2
+    benchmark.extra_info.update(one_worker_s=sorted(one), two_workers_s=sorted(two),
+                                speedup_1_to_2_workers=round(median, 2), load_1min=os.getloadavg()[0])
+    print(f"\nmethods stage, 1 and 2 workers alternated ({len(one)} rounds): 1 worker {sorted(one)[len(one) // 2]:.2f} s, "
+          f"2 workers {sorted(two)[len(two) // 2]:.2f} s; per-round speed-ups {', '.join(f'{r:.2f}' for r in ratios)}, "
+          f"median {median:.2f}x (load {os.getloadavg()[0]:.1f})")

@@ -7,7 +7,10 @@ Every executor has the same contract::
             ...   # result is fn(item), or a RunFailure
 
 * ``items`` is consumed lazily: at most ``window`` items are in flight, so a generator may decide at
-  submission time what still needs computing.
+  submission time what still needs computing. A :class:`Feed` may also grow while its results come
+  back: the consumer :meth:`~Feed.put`\ s items that depend on results it has seen (the methods
+  stage's refit of a method once its validation search is back), and the run ends when the feed is
+  empty and nothing is in flight.
 * Results stream back as they finish (not in input order).
 * A worker that dies while running an item (``os._exit``, SIGKILL, a segfault) costs that item one
   attempt; after ``1 + retries`` attempts it comes back as ``RunFailure("crashed")``. The other items
@@ -53,6 +56,43 @@ THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUM
 KINDS = ("serial", "process", "dask")
 WARM_UP_TIMEOUT_S = 600.0  # imports and per-process set-up before a worker's first run
 _START_FAILURES_ALLOWED = 3  # consecutive worker deaths before "ready": the pool cannot start
+
+
+class Feed:
+    """The items of an :meth:`Executor.run` that its consumer adds to while results stream back.
+
+    An ordinary iterator that is exhausted stays exhausted; a feed that is empty now may get more
+    items from the consumer's code between two results, so an executor asks it again before it
+    ends the run (which it does once the feed is empty and no item is in flight; an item put later
+    than that is never run). Not thread-safe: the consumer puts from the thread that iterates the
+    results.
+    """
+
+    def __init__(self, items: Iterable[Any] = ()):
+        self._items: deque[Any] = deque(items)
+
+    def put(self, item: Any, first: bool = False) -> None:
+        """Add ``item`` at the end of the feed, or ``first`` (taken before the items already in it)."""
+        if first:
+            self._items.appendleft(item)
+        else:
+            self._items.append(item)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __iter__(self) -> Feed:
+        return self
+
+    def __next__(self) -> Any:
+        if not self._items:
+            raise StopIteration
+        return self._items.popleft()
+
+
+def _exhausted(source: Iterator[Any]) -> bool:
+    """Whether a source that just raised ``StopIteration`` is done for good (a :class:`Feed` is not)."""
+    return not isinstance(source, Feed)
 
 
 @dataclass(frozen=True)
@@ -455,7 +495,7 @@ class ProcessExecutor(Executor):
                 try:
                     item = next(source)  # ``source`` is consumed lazily
                 except StopIteration:
-                    exhausted = True
+                    exhausted = _exhausted(source)
                     break
                 payload = pickle.dumps((next_id, fn, warm_up, item), protocol=pickle.HIGHEST_PROTOCOL)
                 queue.append(_Task(next_id, item, payload, key=key))
@@ -692,7 +732,7 @@ class DaskExecutor(Executor):
                     try:
                         item = next(source)
                     except StopIteration:
-                        exhausted = True
+                        exhausted = _exhausted(source)
                         break
                     submit(_Task(next_id, item))
                     next_id += 1

@@ -9,7 +9,10 @@ plus the refit of the winner; those fits are independent, so they are the unit o
   fit error on the low- and medium-cost rows); plus the final task of every method without a search;
 * **wave 2** — the final task of every searched method, with the combination its validation
   criterion chose: fitted on train, asked for its choices on test, its cost predictions and its
-  goal-count curve.
+  goal-count curve. Wave 2 streams behind wave 1 (a :class:`~harness.executors.Feed`): a method's
+  refit is put ahead of the waiting grid points as soon as its own grid is back, not after every
+  method's grid. A search whose validation choices are trajectories is scored (by optimizer runs
+  through the same executor, which cannot be re-entered) and refitted once the stream is over.
 
 A task runs :func:`run_fit_task` wherever the executor puts it and returns only what the learner
 decided (its :class:`~harness.api.Choice` per situation, timings, predictions); *scoring* stays in
@@ -34,7 +37,7 @@ import time
 import traceback
 import uuid
 from contextlib import contextmanager
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -76,6 +79,7 @@ from harness.evaluation import (
     score_prepared,
     situation_rng,
 )
+from harness.executors import Feed
 from harness.progress import advance
 
 log = logging.getLogger("harness.methods_stage")
@@ -363,27 +367,27 @@ def _test_choices(outcome: FitOutcome, scoring: Sequence[ScoringSituation], runn
     return pd.DataFrame(rows, columns=list(CHOICE_COLUMNS))
 
 
-def _outcomes(tasks: list[FitTask], executor: Any, weights: Sequence[int] | None = None) -> list[FitOutcome]:
-    """Run ``tasks`` (through ``executor``, else here) and hand their outcomes back in task order;
-    each ticks the stage's progress by its weight (the grid points it answers, default 1)."""
-    out: list[FitOutcome | None] = [None] * len(tasks)
-    weight = list(weights) if weights is not None else [1] * len(tasks)
+def _stream(feed: Feed, executor: Any, weight: Callable[[FitTask], int]) -> Iterator[tuple[FitTask, FitOutcome]]:
+    """Run the tasks of ``feed`` (through ``executor``, else here) and hand each back with its
+    outcome as it finishes; the consumer may put more tasks into ``feed`` between two outcomes.
+    Each outcome ticks the stage's progress by ``weight(task)`` (the grid points it answers)."""
+    def tick(task: FitTask) -> None:
+        advance(weight(task), task.label if task.combo_index is None else f"{task.label}: validation search")
+
     if executor is None:
-        for i, task in enumerate(tasks):
-            out[i] = run_fit_task(task)
-            advance(weight[i], task.label if task.combo_index is None else f"{task.label}: validation search")
-        return out  # type: ignore[return-value]
+        for task in feed:
+            outcome = run_fit_task(task)
+            tick(task)
+            yield task, outcome
+        return
     from harness.executors import RunFailure
 
-    position = {id(task): i for i, task in enumerate(tasks)}
-    for task, result in executor.run(run_fit_task, tasks):
+    for task, result in executor.run(run_fit_task, feed):
         if isinstance(result, RunFailure):  # the worker died or the task could not travel
             last = result.message.strip().splitlines()[-1:] or [""]
             result = FitOutcome(error=f"{result.status}: {last[0]}", trace=result.message)
-        i = position[id(task)]
-        out[i] = result
-        advance(weight[i], task.label if task.combo_index is None else f"{task.label}: validation search")
-    return out  # type: ignore[return-value]
+        tick(task)
+        yield task, result
 
 
 def _share_fits(wave: list[FitTask]) -> tuple[list[FitTask], dict[int, list[FitTask]]]:
@@ -508,8 +512,9 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
 def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: GoalTable | None, test: GoalTable,
                prepared: list[ScoringSituation], scoring: Sequence[ScoringSituation], runner: Runner | None,
                seed: int, counts: tuple[int, ...], executor: Any) -> None:
-    """Wave 1 (the grids' fits and the unsearched methods' final fits), then wave 2 (the searched
-    methods' refits), filling in ``plan``; ``wrap`` packs what every task carries."""
+    """Wave 1 (the grids' fits and the unsearched methods' final fits) and, streaming behind it,
+    wave 2 (the searched methods' refits), filling in ``plan``; ``wrap`` packs what every task
+    carries."""
     offered_validation = (wrap(Offered.of([(s.situation_id, s.frame) for s in prepared], validation))
                           if prepared else None)
     offered_test = wrap(_test_offered(scoring, test))
@@ -543,6 +548,12 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
             _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
 
     wave1, shared = _share_fits(wave1)
+    riders = {id(wave1[i]): tasks for i, tasks in shared.items()}
+    # each searched method's grid points still out, and those back (by grid position)
+    waiting = {m.index: len(m.combos) for m in plan if m.combos and m.error is None}
+    back: dict[int, dict[int, FitOutcome]] = {i: {} for i in waiting}
+    deferred: list[_Method] = []  # validation choices that need optimizer runs: scored after the stream
+    feed = Feed(wave1)
 
     def settle_final(m: _Method, outcome: FitOutcome) -> None:
         if outcome.error is not None:
@@ -550,39 +561,56 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
         else:
             m.final = outcome
 
-    outcomes = _outcomes(wave1, executor, weights=[1 + len(shared.get(i, ())) for i in range(len(wave1))])
-    # every grid point with its outcome (a shared fit's for each point it answers), in the order
-    # wave 1 was planned in: method by method, each one's grid in order
-    answered = [(task, outcome) for i, (lead, outcome) in enumerate(zip(wave1, outcomes))
-                for task in (lead, *shared.get(i, ()))]
-    answered.sort(key=lambda pair: (pair[0].method_index, -1 if pair[0].combo_index is None else pair[0].combo_index))
-    for task, outcome in answered:
-        m = plan[task.method_index]
-        if task.combo_index is None:
-            settle_final(m, outcome)
-        elif outcome.error is not None:
-            _fail(m, outcome.error, outcome.trace, outcome.exception)
-        elif m.error is None:
-            try:
-                loss, n = _validation_loss(outcome.choices, prepared, runner)
-            except Exception as exc:  # noqa: BLE001
-                _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
-                continue
-            entry = {"params": dict(task.combo), "loss_over_min_pct": loss, "n_situations": n,
-                     "criterion": m.criterion, "criterion_value": loss}
-            if m.criterion == "low_cost_fit_error":
-                entry["criterion_value"], entry["n_rows"] = outcome.fit_error
-            m.curve.append(entry)  # wave 1 comes back in task order: the curve is in grid order
-
-    searched = [m for m in plan if m.combos and m.error is None]
-    for m in searched:
-        values = [e["criterion_value"] for e in m.curve]
-        finite = [k for k, v in enumerate(values) if np.isfinite(v)]
-        # strict minimum, ties keep the first in grid order; no finite value: the first combination
-        m.best_combo = dict(m.curve[min(finite, key=lambda k: (values[k], k))]["params"] if finite else m.combos[0])
-    wave2 = [final_task(m) for m in searched]
-    for task, outcome in zip(wave2, _outcomes(wave2, executor)):
+    # wave 2 streams behind wave 1: a searched method's refit is put into the feed as soon as its
+    # own grid is back, instead of after every method's grid (a barrier that left workers idle
+    # while the slowest grid point finished, and again while the slowest refit did)
+    for lead, outcome in _stream(feed, executor, lambda task: 1 + len(riders.get(id(task), ()))):
+        if lead.combo_index is None:
+            settle_final(plan[lead.method_index], outcome)
+            continue
+        for task in (lead, *riders.get(id(lead), ())):
+            back[task.method_index][task.combo_index] = outcome
+            waiting[task.method_index] -= 1
+            if waiting[task.method_index] == 0:
+                m = plan[task.method_index]
+                outcomes = [back[m.index][k] for k in range(len(m.combos))]
+                if any(c.row is None for o in outcomes if o.error is None for c in o.choices):
+                    deferred.append(m)  # the runner uses the executor, which is busy with this stream
+                elif _search_done(m, outcomes, prepared, runner):
+                    # next: a refit ends its method (choices, predictions and curve on test),
+                    # and the grid points still in the feed fill the other workers meanwhile
+                    feed.put(final_task(m), first=True)
+    refits = [m for m in deferred if _search_done(m, [back[m.index][k] for k in range(len(m.combos))],
+                                                  prepared, runner)]
+    for task, outcome in _stream(Feed(final_task(m) for m in refits), executor, lambda task: 1):
         settle_final(plan[task.method_index], outcome)
+
+
+def _search_done(m: _Method, outcomes: Sequence[FitOutcome], prepared: Sequence[ScoringSituation],
+                 runner: Runner | None) -> bool:
+    """Score method ``m``'s grid points on validation from their ``outcomes`` (in grid order: the
+    first failure is the method's error, the curve is in grid order) and set its best combination;
+    whether it is to be refitted (no failure)."""
+    for combo, outcome in zip(m.combos, outcomes, strict=True):
+        if outcome.error is not None:
+            _fail(m, outcome.error, outcome.trace, outcome.exception)
+        if m.error is not None:
+            return False
+        try:
+            loss, n = _validation_loss(outcome.choices, prepared, runner)
+        except Exception as exc:  # noqa: BLE001
+            _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
+            return False
+        entry = {"params": dict(combo), "loss_over_min_pct": loss, "n_situations": n,
+                 "criterion": m.criterion, "criterion_value": loss}
+        if m.criterion == "low_cost_fit_error":
+            entry["criterion_value"], entry["n_rows"] = outcome.fit_error
+        m.curve.append(entry)
+    values = [e["criterion_value"] for e in m.curve]
+    finite = [k for k, v in enumerate(values) if np.isfinite(v)]
+    # strict minimum, ties keep the first in grid order; no finite value: the first combination
+    m.best_combo = dict(m.curve[min(finite, key=lambda k: (values[k], k))]["params"] if finite else m.combos[0])
+    return True
 
 
 def evaluate_method(factory: Factory, method: str, variant: str | None, params: Mapping[str, Any],

@@ -104,15 +104,18 @@ def test_a_methods_trajectory_choices_are_run_in_one_batch(in_process):
 
 
 def test_the_order_tasks_finish_in_does_not_matter(in_process):
-    """Wave 1 assembled from outcomes arriving in reverse order gives the same curves."""
+    """Outcomes arriving in reverse order of submission give the same curves and choices (the
+    refits, put into the feed as their grids come back, too)."""
     train, validation, test = _tables()
 
     class Reversed:
         kind, workers, reads_driver_files = "reversed", 1, True
 
         def run(self, fn, items, **_):
-            items = list(items)
-            return [(item, fn(item)) for item in reversed(items)]
+            source = iter(items)
+            while batch := list(source):  # all there is now; a Feed may hold more after these outcomes
+                for item in reversed(batch):
+                    yield item, fn(item)
 
     shuffled = evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5,
                                    executor=Reversed())
@@ -234,3 +237,72 @@ def test_a_fit_two_grid_points_declare_alike_is_fitted_once_with_the_same_result
     assert {e["criterion"] for e in de.validation_curve} == {"low_cost_fit_error"}
     assert all(np.isfinite(e["criterion_value"]) for e in de.validation_curve)
     assert learner_grid(net, "data_efficient")["truncate_quantile"][-1] == 1.0  # the shipped grid has the twin
+
+
+def test_a_refit_runs_as_soon_as_its_own_grid_is_back(monkeypatch):
+    """No barrier between the waves: a searched method's refit is taken next once its last grid
+    point is back, before the grid points of the methods after it (which used to wait for every
+    method's grid)."""
+    import harness.methods_stage as stage
+
+    ran = []
+    real = stage.run_fit_task
+
+    def recording(task):
+        ran.append((task.method_index, task.combo_index))
+        return real(task)
+
+    monkeypatch.setattr(stage, "run_fit_task", recording)
+    train, validation, test = _tables()
+    evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5)
+    first = 1  # METHODS[1], the first method with a grid
+    grid = [k for k, (method, combo) in enumerate(ran) if method == first and combo is not None]
+    refit = ran.index((first, None))
+    assert len(grid) == 4 and refit == grid[-1] + 1
+    later = [k for k, (method, combo) in enumerate(ran) if method > first and combo is not None]
+    assert later and refit < later[0]
+
+
+def test_a_search_of_trajectory_choices_is_scored_after_the_stream():
+    """A grid point that chooses trajectories needs optimizer runs to be scored, and the runner
+    runs them through the executor that is streaming the fits: that method is scored, and
+    refitted, once the stream is over (an executor is never re-entered)."""
+    from harness.evaluation import BatchRunner
+    from tests.helpers import ReuseTrajectory
+
+    class SearchedReuse(ReuseTrajectory):
+        def __init__(self, variant=None, depth=1):
+            self.variant, self.depth = variant, depth
+
+        @classmethod
+        def hyperparameter_grid(cls, variant):
+            return {"depth": [1, 2]}
+
+    class NotReentrant:
+        kind, workers, reads_driver_files = "not-reentrant", 1, True
+        streaming = False
+
+        def run(self, fn, items, **_):
+            assert not NotReentrant.streaming, "the executor was re-entered"
+            NotReentrant.streaming = True
+            try:
+                for item in items:
+                    yield item, fn(item)
+            finally:
+                NotReentrant.streaming = False
+
+    executor = NotReentrant()
+
+    class ThroughExecutor(BatchRunner):
+        def run_many(self, requests):
+            return [synthetic_runner(sid, init) for (sid, init), _ in executor.run(lambda r: r, requests)]
+
+    train, validation, test = _tables()
+    methods = [(SearchedReuse, MethodRun("reuse", None, {}, SearchedReuse.hyperparameter_grid(None))), METHODS[1]]
+    result = evaluate_experiment(_Experiment, methods, train, validation, test, ThroughExecutor(), seed=5,
+                                 executor=executor)
+    assert [m.error for m in result.methods] == [None, None]
+    reuse = result.methods[0]
+    assert [e["params"] for e in reuse.validation_curve] == [{"depth": 1}, {"depth": 2}]
+    assert all(np.isfinite(e["loss_over_min_pct"]) for e in reuse.validation_curve)
+    assert reuse.hyperparameters == {"depth": 1} and len(reuse.choices) == 8

@@ -86,3 +86,45 @@ def test_a_released_worker_leaves_at_once_with_its_output_flushed(fake_site, tmp
     err = capfd.readouterr().err
     assert all(f"<trace {v}>" in err for v in range(4))
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("kind,workers", [("serial", None), ("process", 2), pytest.param("dask", 2, marks=needs_dask)])
+def test_a_feed_grows_while_its_results_come_back(fake_site, kind, workers):
+    """Items the consumer puts into a Feed after seeing results are run in the same run, which
+    ends once the feed is empty and nothing is in flight (the methods stage's refits)."""
+    import harness_test_fakes as fakes
+    from harness.executors import Feed
+
+    feed = Feed({"value": v} for v in range(4))
+    seen = []
+    with make_executor(kind, workers=workers) as ex:
+        for item, result in ex.run(fakes.task, feed, window=2, timeout_s=60):
+            assert not isinstance(result, RunFailure), result
+            seen.append(item["value"])
+            if item["value"] < 4:  # each first item brings a follow-up, put in front of the rest
+                feed.put({"value": 10 + item["value"]}, first=item["value"] % 2 == 0)
+    assert sorted(seen) == [0, 1, 2, 3, 10, 11, 12, 13]
+    assert len(feed) == 0
+    # a follow-up runs after the item that brought it
+    assert all(seen.index(10 + v) > seen.index(v) for v in range(4))
+
+
+def test_an_exhausted_iterator_is_not_asked_again(fake_site):
+    """Only a Feed is asked again after it ran dry: a generator's StopIteration ends its supply."""
+    import harness_test_fakes as fakes
+
+    asked = []
+
+    class Once:
+        def __iter__(self):
+            return self
+
+        def __next__(self):
+            asked.append(len(asked))
+            if len(asked) > 2:
+                raise StopIteration
+            return {"value": len(asked)}
+
+    with make_executor("process", workers=2) as ex:
+        assert len(list(ex.run(fakes.task, Once(), window=1, timeout_s=60))) == 2
+    assert len(asked) == 3
