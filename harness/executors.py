@@ -8,7 +8,7 @@ Every executor has the same contract::
 
 * ``items`` is consumed lazily: at most ``window`` items are in flight, so a generator may decide at
   submission time what still needs computing. A :class:`Feed` may also grow while its results come
-  back: the consumer :meth:`~Feed.put`\ s items that depend on results it has seen (the methods
+  back: the consumer puts (:meth:`Feed.put`) items that depend on results it has seen (the methods
   stage's refit of a method once its validation search is back), and the run ends when the feed is
   empty and nothing is in flight.
 * Results stream back as they finish (not in input order).

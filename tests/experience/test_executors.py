@@ -93,6 +93,7 @@ def test_a_feed_grows_while_its_results_come_back(fake_site, kind, workers):
     """Items the consumer puts into a Feed after seeing results are run in the same run, which
     ends once the feed is empty and nothing is in flight (the methods stage's refits)."""
     import harness_test_fakes as fakes
+
     from harness.executors import Feed
 
     feed = Feed({"value": v} for v in range(4))
