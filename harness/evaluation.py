@@ -195,6 +195,10 @@ class ScoringSituation:
     costs: np.ndarray
     min_cost: float = np.nan
     worst: float = np.nan
+    # the cells a chosen row is scored from, column by column (``frame[c].tolist()``, the values
+    # ``frame.iloc[r][c]`` holds): every method picks rows of the same situations, and a pandas row
+    # costs ~0.1 ms to cut out, ~0.3 s of the driver's time per fig9_main methods stage
+    cells: dict[str, list] = field(default_factory=dict)
 
     @classmethod
     def of(cls, situation_id: str, frame: pd.DataFrame) -> ScoringSituation:
@@ -203,8 +207,12 @@ class ScoringSituation:
         costs = frame["cost"].to_numpy(dtype=float)
         if reason is not None:
             return cls(situation_id, frame, _situation_key(frame), reason, ok, costs)
+        cells = {c: frame[c].tolist() for c in _SCORED_CELLS if c in frame.columns}
         return cls(situation_id, frame, _situation_key(frame), None, ok, costs,
-                   float(costs[ok].min()), float(costs[ok].max()))
+                   float(costs[ok].min()), float(costs[ok].max()), cells)
+
+
+_SCORED_CELLS = ("yaw_index", "cost", "status", "collision_free", "wall_s", "run_key")
 
 
 def score_choice(situation_id: str, frame: pd.DataFrame, choice: Choice, runner: Runner | None) -> dict:
@@ -228,13 +236,13 @@ def score_prepared(s: ScoringSituation, choice: Choice, runner: Runner | None) -
         r = int(choice.row)
         if not 0 <= r < len(frame):
             raise IndexError(f"{situation_id}: choice row {r} is outside the {len(frame)} rows offered")
-        row = frame.iloc[r]
-        yaw_index = int(row["yaw_index"])
-        cost = float(row["cost"])
-        status = str(row["status"])
-        collision_free = as_bool(row["collision_free"]) if "collision_free" in frame.columns else False
-        wall = float(row["wall_s"]) if "wall_s" in frame.columns else np.nan
-        run_key = str(row["run_key"]) if "run_key" in frame.columns else ""
+        cells = s.cells
+        yaw_index = int(cells["yaw_index"][r])
+        cost = float(cells["cost"][r])
+        status = str(cells["status"][r])
+        collision_free = as_bool(cells["collision_free"][r]) if "collision_free" in cells else False
+        wall = float(cells["wall_s"][r]) if "wall_s" in cells else np.nan
+        run_key = str(cells["run_key"][r]) if "run_key" in cells else ""
     elif choice.init_trajectory is not None:
         if runner is None:
             raise ValueError(f"{situation_id}: the method returned an initial trajectory, but no "

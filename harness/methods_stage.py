@@ -317,6 +317,7 @@ class _Method:
     curve: list[dict[str, Any]] = field(default_factory=list)
     best_combo: dict[str, Any] = field(default_factory=dict)
     final: FitOutcome | None = None
+    result: MethodResult | None = None  # scored while the stream runs, when no optimizer run is needed
     error: str | None = None
     trace: str = ""
     exception: BaseException | None = None
@@ -506,7 +507,7 @@ def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, 
     prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
     with _parcels(executor) as wrap:  # what every task carries goes to each worker once
         _run_waves(plan, wrap, train, validation, test, prepared, scoring, runner, seed, counts, executor)
-    return [(m, _method_result(m, scoring, runner)) for m in plan]
+    return [(m, m.result if m.result is not None else _method_result(m, scoring, runner)) for m in plan]
 
 
 def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: GoalTable | None, test: GoalTable,
@@ -555,11 +556,14 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
     deferred: list[_Method] = []  # validation choices that need optimizer runs: scored after the stream
     feed = Feed(wave1)
 
-    def settle_final(m: _Method, outcome: FitOutcome) -> None:
+    def settle_final(m: _Method, outcome: FitOutcome, scored_now: bool = True) -> None:
         if outcome.error is not None:
             _fail(m, outcome.error, outcome.trace, outcome.exception)
         else:
             m.final = outcome
+        if scored_now and not _needs_runner(outcome.choices):
+            # scored here while the workers fit the methods still out, not after the stream
+            m.result = _method_result(m, scoring, runner)
 
     # wave 2 streams behind wave 1: a searched method's refit is put into the feed as soon as its
     # own grid is back, instead of after every method's grid (a barrier that left workers idle
@@ -574,7 +578,7 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
             if waiting[task.method_index] == 0:
                 m = plan[task.method_index]
                 outcomes = [back[m.index][k] for k in range(len(m.combos))]
-                if any(c.row is None for o in outcomes if o.error is None for c in o.choices):
+                if any(_needs_runner(o.choices) for o in outcomes if o.error is None):
                     deferred.append(m)  # the runner uses the executor, which is busy with this stream
                 elif _search_done(m, outcomes, prepared, runner):
                     # next: a refit ends its method (choices, predictions and curve on test),
@@ -583,7 +587,13 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
     refits = [m for m in deferred if _search_done(m, [back[m.index][k] for k in range(len(m.combos))],
                                                   prepared, runner)]
     for task, outcome in _stream(Feed(final_task(m) for m in refits), executor, lambda task: 1):
-        settle_final(plan[task.method_index], outcome)
+        settle_final(plan[task.method_index], outcome, scored_now=False)  # the runner: after this stream
+
+
+def _needs_runner(choices: Sequence[Choice]) -> bool:
+    """Whether scoring ``choices`` runs the optimizer (a trajectory to start from; the runner goes
+    through the executor, so not while a stream of fits holds it)."""
+    return any(c.probabilities is None and c.row is None and c.init_trajectory is not None for c in choices)
 
 
 def _search_done(m: _Method, outcomes: Sequence[FitOutcome], prepared: Sequence[ScoringSituation],

@@ -242,19 +242,28 @@ def test_a_fit_two_grid_points_declare_alike_is_fitted_once_with_the_same_result
 def test_a_refit_runs_as_soon_as_its_own_grid_is_back(monkeypatch):
     """No barrier between the waves: a searched method's refit is taken next once its last grid
     point is back, before the grid points of the methods after it (which used to wait for every
-    method's grid)."""
+    method's grid), and each method is scored as soon as its final fit is back."""
     import harness.methods_stage as stage
 
-    ran = []
-    real = stage.run_fit_task
+    ran, scored = [], []
+    real, real_result = stage.run_fit_task, stage._method_result
 
     def recording(task):
         ran.append((task.method_index, task.combo_index))
         return real(task)
 
+    def scoring(m, *args):
+        scored.append((m.index, len(ran)))
+        return real_result(m, *args)
+
     monkeypatch.setattr(stage, "run_fit_task", recording)
+    monkeypatch.setattr(stage, "_method_result", scoring)
     train, validation, test = _tables()
     evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5)
+    # a method's test choices are scored as its final fit comes back, while other fits are still
+    # to run (not all after the last), except those that need optimizer runs (nearest_neighbour)
+    assert dict(scored)[0] == 1 and sorted(m for m, _ in scored) == list(range(len(_methods())))
+    assert dict(scored)[4] == len(ran)
     first = 1  # METHODS[1], the first method with a grid
     grid = [k for k, (method, combo) in enumerate(ran) if method == first and combo is not None]
     refit = ran.index((first, None))
@@ -266,7 +275,8 @@ def test_a_refit_runs_as_soon_as_its_own_grid_is_back(monkeypatch):
 def test_a_search_of_trajectory_choices_is_scored_after_the_stream():
     """A grid point that chooses trajectories needs optimizer runs to be scored, and the runner
     runs them through the executor that is streaming the fits: that method is scored, and
-    refitted, once the stream is over (an executor is never re-entered)."""
+    refitted, once the stream is over, and so are test choices that are trajectories (an executor
+    is never re-entered); the other methods' test choices are scored while the stream runs."""
     from harness.evaluation import BatchRunner
     from tests.helpers import ReuseTrajectory
 
@@ -298,10 +308,12 @@ def test_a_search_of_trajectory_choices_is_scored_after_the_stream():
             return [synthetic_runner(sid, init) for (sid, init), _ in executor.run(lambda r: r, requests)]
 
     train, validation, test = _tables()
-    methods = [(SearchedReuse, MethodRun("reuse", None, {}, SearchedReuse.hyperparameter_grid(None))), METHODS[1]]
+    methods = [(SearchedReuse, MethodRun("reuse", None, {}, SearchedReuse.hyperparameter_grid(None))), METHODS[1],
+               (ReuseTrajectory, MethodRun("nearest_neighbour"))]  # no search: its test choices need runs too
     result = evaluate_experiment(_Experiment, methods, train, validation, test, ThroughExecutor(), seed=5,
                                  executor=executor)
-    assert [m.error for m in result.methods] == [None, None]
+    assert [m.error for m in result.methods] == [None, None, None]
+    assert set(result.methods[2].choices["run_key"]) >= {"nn:test/1"}
     reuse = result.methods[0]
     assert [e["params"] for e in reuse.validation_curve] == [{"depth": 1}, {"depth": 2}]
     assert all(np.isfinite(e["loss_over_min_pct"]) for e in reuse.validation_curve)
