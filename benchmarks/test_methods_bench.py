@@ -9,7 +9,11 @@ experiment from a cold cache in 60 s; measured here, never asserted in tests).
 * every learner's per-situation score (as the validation search and the test choices call it) with
   the shortcuts against the library calls they replace (pandas' column selection, ``StandardScaler.transform``),
   alternated in one process, library/shortcut printed;
-* the neural net's data-efficient validation search (3 x 3 x 5 = 45 fits), as the pipeline runs it.
+* the neural net's data-efficient validation search (3 x 3 x 5 = 45 fits), as the pipeline runs it;
+* the driver's share of the methods stage on a Fig. 9-sized validation split (90 situations, 16
+  goals, 30 feature columns): the low- and medium-cost rows selected in one go against each
+  situation's selection concatenated, and a chosen row scored from the situation's prepared cells
+  against cutting out its pandas row, alternated in one process, reference/fast printed.
 
 Run with ``python -m pytest benchmarks/test_methods_bench.py``.
 """
@@ -152,3 +156,49 @@ def test_scoring_shortcuts_against_library_calls(benchmark, tables, monkeypatch)
         old, new = (np.median(times[(name, k)]) / len(subs) for k in ("library", "shortcut"))
         print(f"  {name}: library calls {old * 1e6:.0f} us, shortcuts {new * 1e6:.0f} us, {old / new:.2f}x")
         benchmark.extra_info[f"{name}_library_over_shortcut"] = round(old / new, 2)
+
+
+def test_driver_scoring_against_pandas_rows(benchmark):
+    import pandas as pd
+
+    from harness.api import Choice
+    from harness.evaluation import LOW_MEDIUM_QUANTILE, _LowCostRows, _prepare_validation, score_prepared
+
+    table = synthetic_goal_table(90, goals=(16, 16), n_features=30, noise=0.05, seed=4, split="validation")
+    situations = _prepare_validation(table)
+    choices = [Choice(row=k % len(s.frame)) for k, s in enumerate(situations)]
+
+    def low_cost_reference():
+        cut = float(np.quantile(np.concatenate([s.costs[s.ok] for s in situations]), LOW_MEDIUM_QUANTILE))
+        keep = [s.ok & (s.costs <= cut) for s in situations]
+        frame = pd.concat([s.frame[k] for s, k in zip(situations, keep) if k.any()], ignore_index=True)
+        return GoalTable(frame, table.feature_columns, None, table.extras).without_outcomes()
+
+    def rows_reference():  # the cells score_prepared reads, from a pandas row as it once did
+        for s, c in zip(situations, choices):
+            row = s.frame.iloc[c.row]
+            int(row["yaw_index"]), float(row["cost"]), str(row["status"])
+            for column in ("collision_free", "wall_s", "run_key"):
+                if column in s.frame.columns:
+                    row[column]
+
+    def rows_fast():
+        for s, c in zip(situations, choices):
+            score_prepared(s, c, None)
+
+    times: dict = {}
+    for _ in range(5):
+        for name, fn in (("low_cost_reference", low_cost_reference),
+                         ("low_cost", lambda: _LowCostRows.of(situations, table)),
+                         ("rows_reference", rows_reference), ("rows", rows_fast)):
+            start = time.perf_counter()
+            fn()
+            times.setdefault(name, []).append(time.perf_counter() - start)
+    benchmark.pedantic(lambda: (_LowCostRows.of(situations, table), rows_fast()), rounds=3, iterations=1)
+    low = [np.median(times[k]) for k in ("low_cost_reference", "low_cost")]
+    rows = [np.median(times[k]) / len(situations) for k in ("rows_reference", "rows")]
+    print(f"\nlow- and medium-cost rows of {len(situations)} situations: per situation {low[0] * 1e3:.1f} ms, "
+          f"in one go {low[1] * 1e3:.1f} ms ({low[0] / low[1]:.1f}x); a chosen row: pandas row {rows[0] * 1e6:.0f} us "
+          f"(its cells only), prepared cells {rows[1] * 1e6:.0f} us (the whole score; {rows[0] / rows[1]:.1f}x)")
+    benchmark.extra_info.update(low_cost_reference_over_fast=round(low[0] / low[1], 2),
+                                row_reference_over_fast=round(rows[0] / rows[1], 2))

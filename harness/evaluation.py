@@ -499,14 +499,14 @@ class _LowCostRows:
         if not pooled.size:
             return cls(None, pooled)
         cut = float(np.quantile(pooled, LOW_MEDIUM_QUANTILE))
-        frames, costs = [], []
-        for s in situations:
-            keep = s.ok & (s.costs <= cut)
-            if keep.any():
-                frames.append(s.frame[keep])
-                costs.append(s.costs[keep])
-        rows = GoalTable(pd.concat(frames, ignore_index=True), table.feature_columns, None, table.extras)
-        return cls(rows.without_outcomes(), np.concatenate(costs))
+        keep = [s.ok & (s.costs <= cut) for s in situations]
+        # one boolean selection of all the situations' rows: the rows, order and dtypes of
+        # concatenating each situation's kept rows, without ~90 selections of wide frames (~2 ms
+        # each, before the fits can start)
+        used = [(s, k) for s, k in zip(situations, keep, strict=True) if k.any()]
+        frame = pd.concat([s.frame for s, _ in used], ignore_index=True)[np.concatenate([k for _, k in used])]
+        rows = GoalTable(frame.reset_index(drop=True), table.feature_columns, None, table.extras)
+        return cls(rows.without_outcomes(), np.concatenate([s.costs[k] for s, k in used]))
 
 
 def _low_cost_fit_error(learner: Any, rows: _LowCostRows) -> tuple[float, int]:

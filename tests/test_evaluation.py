@@ -391,3 +391,21 @@ def test_low_cost_fit_error_criterion_ignores_the_expensive_third_and_is_recorde
     res = evaluate_method(Truncating, "trunc", None, {"cap": np.inf}, {"bias": [0.5, 0.0, -1.0]},
                           validation, validation, validation, None, seed=0)
     assert res.hyperparameters["bias"] == 0.0
+
+
+def test_low_cost_rows_are_each_situations_kept_rows_concatenated():
+    """The low- and medium-cost validation rows, selected in one go, are exactly the rows of
+    selecting each situation's and concatenating them (the plain reference), dtypes included."""
+    from harness.evaluation import LOW_MEDIUM_QUANTILE, _LowCostRows, _prepare_validation
+    from tests.helpers import goal_table
+
+    table = goal_table("validation", 9, 4, fail_some=True)
+    situations = _prepare_validation(table)
+    got = _LowCostRows.of(situations, table)
+    cut = float(np.quantile(np.concatenate([s.costs[s.ok] for s in situations]), LOW_MEDIUM_QUANTILE))
+    frames = [s.frame[s.ok & (s.costs <= cut)] for s in situations if (s.ok & (s.costs <= cut)).any()]
+    expected = GoalTable(pd.concat(frames, ignore_index=True), table.feature_columns, None,
+                         table.extras).without_outcomes().frame
+    assert 0 < len(got.rows.frame) < sum(len(s.frame) for s in situations)
+    pd.testing.assert_frame_equal(got.rows.frame, expected)
+    np.testing.assert_array_equal(got.cost, np.concatenate([s.costs[s.ok & (s.costs <= cut)] for s in situations]))
