@@ -10,6 +10,7 @@ from harness.evaluation import MethodRun
 from harness.executors import ProcessExecutor
 from harness.methods_stage import FitTask, evaluate_experiment, run_fit_task
 from harness.plugins import get_plugin_manager
+from tests.experience.dask_cluster import needs_dask
 from tests.helpers import METHODS, goal_table, synthetic_runner
 
 
@@ -56,9 +57,14 @@ def in_process():
     return evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5)
 
 
-def test_fits_through_two_workers_give_the_same_results_as_in_process(in_process):
+@pytest.mark.parametrize("kind", ["process", pytest.param("dask", marks=needs_dask)])
+def test_fits_through_two_workers_give_the_same_results_as_in_process(in_process, kind):
+    """Through two process workers or a dask LocalCluster of two (the refits streaming behind the
+    grids in both), the same curves, choices and predictions as in this process."""
+    from harness.executors import make_executor
+
     train, validation, test = _tables()
-    with ProcessExecutor(workers=2) as ex:
+    with make_executor(kind, workers=2) as ex:
         pooled = evaluate_experiment(_Experiment, _methods(), train, validation, test, synthetic_runner, seed=5,
                                      executor=ex)
     assert _comparable(pooled) == _comparable(in_process)
