@@ -502,7 +502,8 @@ def _scoring(test: GoalTable) -> list[ScoringSituation]:
 def _evaluate_methods(methods: Sequence[tuple[Factory, Any]], train: GoalTable, validation: GoalTable | None,
                       test: GoalTable, scoring: Sequence[ScoringSituation], runner: Runner | None, seed: int,
                       counts: tuple[int, ...], executor: Any) -> list[tuple[_Method, MethodResult]]:
-    """The two waves of fits (module docstring), then every method's scored result, in order."""
+    """The two waves of fits (module docstring), then every method's scored result, in order (a
+    method whose test choices need no optimizer run was scored as its final fit came back)."""
     plan = [_Method(i, factory, as_method_run(spec)) for i, (factory, spec) in enumerate(methods)]
     prepared = _prepare_validation(validation) if validation is not None and any(m.run.grid for m in plan) else []
     with _parcels(executor) as wrap:  # what every task carries goes to each worker once
