@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import statistics
 import time
 
 import pytest
@@ -115,9 +116,9 @@ def test_methods_stage_one_and_two_workers_alternated(benchmark, experiment):
         result = benchmark.pedantic(alternate, rounds=ALTERNATED_ROUNDS, iterations=1)
     assert all(m.error is None for m in result.methods), [m.error for m in result.methods if m.error]
     ratios = sorted(a / b for a, b in zip(one, two))
-    median = ratios[len(ratios) // 2] if len(ratios) % 2 else sum(ratios[len(ratios) // 2 - 1:][:2]) / 2
+    median = statistics.median(ratios)
     benchmark.extra_info.update(one_worker_s=sorted(one), two_workers_s=sorted(two),
                                 speedup_1_to_2_workers=round(median, 2), load_1min=os.getloadavg()[0])
-    print(f"\nmethods stage, 1 and 2 workers alternated ({len(one)} rounds): 1 worker {sorted(one)[len(one) // 2]:.2f} s, "
-          f"2 workers {sorted(two)[len(two) // 2]:.2f} s; per-round speed-ups {', '.join(f'{r:.2f}' for r in ratios)}, "
+    print(f"\nmethods stage, 1 and 2 workers alternated ({len(one)} rounds): 1 worker {statistics.median(one):.2f} s, "
+          f"2 workers {statistics.median(two):.2f} s; per-round speed-ups {', '.join(f'{r:.2f}' for r in ratios)}, "
           f"median {median:.2f}x (load {os.getloadavg()[0]:.1f})")

@@ -80,14 +80,19 @@ class BatchRunner:
         return self.run_many([(situation_id, init_trajectory)])[0]
 
 
+def runs_optimizer(choice: Choice) -> bool:
+    """Whether scoring ``choice`` runs the optimizer: a trajectory to start from, with neither a
+    row nor a distribution (which :func:`score_prepared` reads first)."""
+    return choice.probabilities is None and choice.row is None and choice.init_trajectory is not None
+
+
 def runs_ahead(runner: Runner | None, choices: Sequence[tuple[str, Choice]]) -> Runner | None:
     """``runner``, with the runs the ``(situation_id, choice)`` pairs' trajectories ask for done up
     front in one batch when it is a :class:`BatchRunner`; those are then served from the batch (the
     same results: every run is determined by its spec), anything else goes to ``runner``."""
     if not isinstance(runner, BatchRunner):
         return runner
-    requests = [(sid, np.asarray(c.init_trajectory, dtype=float)) for sid, c in choices
-                if c.init_trajectory is not None and c.row is None and c.probabilities is None]
+    requests = [(sid, np.asarray(c.init_trajectory, dtype=float)) for sid, c in choices if runs_optimizer(c)]
     if not requests:
         return runner
     done = {(sid, init.tobytes()): out for (sid, init), out in zip(requests, runner.run_many(requests), strict=True)}

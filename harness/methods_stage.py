@@ -75,11 +75,12 @@ from harness.evaluation import (
     goal_count_curve,
     loss_over_min_pct,
     runs_ahead,
+    runs_optimizer,
     score_choice,
     score_prepared,
     situation_rng,
 )
-from harness.executors import Feed
+from harness.executors import Feed, RunFailure
 from harness.progress import advance
 
 log = logging.getLogger("harness.methods_stage")
@@ -381,8 +382,6 @@ def _stream(feed: Feed, executor: Any, weight: Callable[[FitTask], int]) -> Iter
             tick(task)
             yield task, outcome
         return
-    from harness.executors import RunFailure
-
     for task, result in executor.run(run_fit_task, feed):
         if isinstance(result, RunFailure):  # the worker died or the task could not travel
             last = result.message.strip().splitlines()[-1:] or [""]
@@ -396,7 +395,7 @@ def _share_fits(wave: list[FitTask]) -> tuple[list[FitTask], dict[int, list[FitT
     learner_fit_signature`, e.g. a cost regressor's data-efficient variant at ``truncate_quantile
     = 1`` and its vanilla variant at the same other parameters) fitted once.
 
-    Returns the tasks to run and, by position among them, the tasks each one also answers: the
+    Returns the tasks to run and, by ``id`` of a task among them, the tasks it also answers: the
     same fit on the same training table, the same validation situations and seed give those
     methods the very choices their own fit would (and the fit error, where one asks for it, from
     the task that computes it: a task that needs the low-cost rows runs, the others ride along).
@@ -420,9 +419,8 @@ def _share_fits(wave: list[FitTask]) -> tuple[list[FitTask], dict[int, list[FitT
             lead = next((i for i in members if wave[i].low_cost is not None), members[0])
             riders[lead] = [i for i in members if i != lead]
     skipped = {i for r in riders.values() for i in r}
-    kept = [i for i in range(len(wave)) if i not in skipped]
-    position = {i: k for k, i in enumerate(kept)}
-    return [wave[i] for i in kept], {position[lead]: [wave[i] for i in r] for lead, r in riders.items()}
+    return ([task for i, task in enumerate(wave) if i not in skipped],
+            {id(wave[lead]): [wave[i] for i in r] for lead, r in riders.items()})
 
 
 def _method_result(m: _Method, scoring: Sequence[ScoringSituation], runner: Runner | None) -> MethodResult:
@@ -549,12 +547,10 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
         except Exception as exc:  # noqa: BLE001 - a broken method must not cost the others their rows
             _fail(m, f"{type(exc).__name__}: {exc}", traceback.format_exc(), exc)
 
-    wave1, shared = _share_fits(wave1)
-    riders = {id(wave1[i]): tasks for i, tasks in shared.items()}
-    # each searched method's grid points still out, and those back (by grid position)
-    waiting = {m.index: len(m.combos) for m in plan if m.combos and m.error is None}
-    back: dict[int, dict[int, FitOutcome]] = {i: {} for i in waiting}
-    deferred: list[_Method] = []  # validation choices that need optimizer runs: scored after the stream
+    wave1, riders = _share_fits(wave1)
+    # each searched method's grid points back so far (by grid position)
+    back: dict[int, dict[int, FitOutcome]] = {m.index: {} for m in plan if m.combos and m.error is None}
+    deferred: list[tuple[_Method, list[FitOutcome]]] = []  # validation choices that need optimizer runs
     feed = Feed(wave1)
 
     def settle_final(m: _Method, outcome: FitOutcome, scored_now: bool = True) -> None:
@@ -574,27 +570,25 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
             settle_final(plan[lead.method_index], outcome)
             continue
         for task in (lead, *riders.get(id(lead), ())):
-            back[task.method_index][task.combo_index] = outcome
-            waiting[task.method_index] -= 1
-            if waiting[task.method_index] == 0:
-                m = plan[task.method_index]
-                outcomes = [back[m.index][k] for k in range(len(m.combos))]
+            m, grid = plan[task.method_index], back[task.method_index]
+            grid[task.combo_index] = outcome
+            if len(grid) == len(m.combos):
+                outcomes = [grid[k] for k in range(len(m.combos))]
                 if any(_needs_runner(o.choices) for o in outcomes if o.error is None):
-                    deferred.append(m)  # the runner uses the executor, which is busy with this stream
+                    deferred.append((m, outcomes))  # the runner uses the executor, busy with this stream
                 elif _search_done(m, outcomes, prepared, runner):
                     # next: a refit ends its method (choices, predictions and curve on test),
                     # and the grid points still in the feed fill the other workers meanwhile
                     feed.put(final_task(m), first=True)
-    refits = [m for m in deferred if _search_done(m, [back[m.index][k] for k in range(len(m.combos))],
-                                                  prepared, runner)]
+    refits = [m for m, outcomes in deferred if _search_done(m, outcomes, prepared, runner)]
     for task, outcome in _stream(Feed(final_task(m) for m in refits), executor, lambda task: 1):
         settle_final(plan[task.method_index], outcome, scored_now=False)  # the runner: after this stream
 
 
 def _needs_runner(choices: Sequence[Choice]) -> bool:
-    """Whether scoring ``choices`` runs the optimizer (a trajectory to start from; the runner goes
-    through the executor, so not while a stream of fits holds it)."""
-    return any(c.probabilities is None and c.row is None and c.init_trajectory is not None for c in choices)
+    """Whether scoring ``choices`` runs the optimizer (:func:`~harness.evaluation.runs_optimizer`;
+    the runner goes through the executor, so not while a stream of fits holds it)."""
+    return any(runs_optimizer(c) for c in choices)
 
 
 def _search_done(m: _Method, outcomes: Sequence[FitOutcome], prepared: Sequence[ScoringSituation],
