@@ -107,6 +107,7 @@ class NeuralNet(CostRegressor):
 
         threads = torch.get_num_threads()
         deterministic = torch.are_deterministic_algorithms_enabled()
+        warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
         try:
             # Global torch settings are restored afterwards: a learner must not change its caller's.
             torch.set_num_threads(1)
@@ -139,7 +140,7 @@ class NeuralNet(CostRegressor):
                 self.loss_ = float(loss_of())
         finally:
             torch.set_num_threads(threads)
-            torch.use_deterministic_algorithms(deterministic)
+            torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
 
         self.W1_ = W1.detach().numpy().T.copy()
         self.b1_ = b1.detach().numpy().copy()

@@ -88,6 +88,30 @@ def test_neural_net_restores_torch_global_state():
     assert torch.equal(torch.random.get_rng_state(), state)
 
 
+@pytest.mark.parametrize("before", [(False, False), (True, True)], ids=["off", "on-warn-only"])
+def test_neural_net_fits_with_deterministic_algorithms_and_restores_the_callers_mode(before, monkeypatch):
+    from harness_plugins.learners.neural_net import NeuralNet
+
+    seen = []
+    step = torch.optim.LBFGS.step
+
+    def recording_step(self, closure):
+        seen.append((torch.are_deterministic_algorithms_enabled(),
+                     torch.is_deterministic_algorithms_warn_only_enabled()))
+        return step(self, closure)
+
+    monkeypatch.setattr(torch.optim.LBFGS, "step", recording_step)
+    mode, warn_only = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.use_deterministic_algorithms(before[0], warn_only=before[1])
+    try:
+        NeuralNet(max_iter=5).fit(synthetic_goal_table(5, seed=1))
+        after = (torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled())
+    finally:
+        torch.use_deterministic_algorithms(mode, warn_only=warn_only)
+    assert seen == [(True, False)]  # the fit's optimizer ran in deterministic mode, errors not warnings
+    assert after == before
+
+
 def test_neural_net_seed_changes_the_fit_but_a_rerun_does_not():
     from harness_plugins.learners.neural_net import NeuralNet
 
