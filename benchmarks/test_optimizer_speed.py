@@ -20,6 +20,10 @@ suite's table, a bottle, three obstacles around it), Goal Set CHOMP with default
   against the memo emptied before every call, alternated in one process.
 - ``test_numba_cold_start``: a fresh process compiling every kernel into an empty cache, against
   one loading them from the cache.
+- ``test_kinematics_with_sincos``: :func:`~harness_plugins.optimizers.chomp_kernel.chain_poses`
+  (one libm ``sincos`` per joint angle, :func:`harness.world.kernels.sincos`) against the same
+  kinematics with the angle loop it had before, ``np.cos`` and ``np.sin`` apart (LLVM vectorises
+  that loop into separate calls), alternated in one process; both give the same bits.
 
 A summary (ratio, per-iteration cost inside runs, cold start) is printed after the module.
 Run with ``python -m pytest benchmarks/test_optimizer_speed.py --benchmark-only -q``.
@@ -348,8 +352,68 @@ def _summary(tr):
         lines.append(f"  the kernel's clearance memo along the descents ({RESULTS['memo_calls']} calls, Python call "
                      f"included): {1e6 * RESULTS['memo_kept']:.1f} us kept against {1e6 * RESULTS['memo_emptied']:.1f} us "
                      f"emptied before every call, alternated: kept/emptied {RESULTS['memo_ratio']:.3f}")
+    if "kinematics_sincos_us" in RESULTS:
+        lines.append(f"  kinematics of 64 waypoints (chain_poses): {RESULTS['kinematics_sincos_us']:.2f} us with one sincos "
+                     f"per angle against {RESULTS['kinematics_two_calls_us']:.2f} us with sin and cos apart, alternated: "
+                     f"{RESULTS['kinematics_two_calls_us'] / RESULTS['kinematics_sincos_us']:.2f}x, the same bits")
     if "cold_first_call" in RESULTS:
         lines.append(f"  numba: first call compiling into an empty cache {RESULTS['cold_first_call']:.1f} s, "
                      f"from the cache {RESULTS['warm_first_call']:.2f} s")
     for line in lines:
         tr.write_line(line)
+
+
+def _chain_poses_two_calls():
+    """chain_poses with its former angle loop (np.cos and np.sin apart), compiled on demand: the
+    plain reference of test_kinematics_with_sincos."""
+    import inspect
+    import textwrap
+
+    from harness_plugins.optimizers import chomp_kernel
+    from numba import njit
+
+    source = textwrap.dedent(inspect.getsource(chomp_kernel.chain_poses.py_func))
+    fused = "sin_q[k, t], cos_q[k, t] = sincos(xi[t, k])"
+    assert fused in source, "chain_poses' angle loop changed: update this reference"
+    source = source.replace(fused, "cos_q[k, t] = np.cos(xi[t, k])\n            sin_q[k, t] = np.sin(xi[t, k])")
+    source = source[source.index("def "):]  # without the decorator
+    namespace = {"np": np}
+    exec(compile(source, "<chain_poses, two calls>", "exec"), namespace)  # noqa: S102 - our own source, one line changed
+    return njit(error_model="numpy")(namespace["chain_poses"])
+
+
+def test_kinematics_with_sincos(benchmark, setup):
+    from harness_plugins.optimizers.chomp_kernel import chain_arguments, chain_poses
+    from numba import njit
+
+    reference = _chain_poses_two_calls()
+    xs = np.array([straight_line(p.start, p.goal, setup["optimizer"].n_waypoints) for p in setup["problems"]])
+    parent, placement, axis = chain_arguments(setup["robot"])
+    n_way, n = xs.shape[1], xs.shape[2]
+    out = {f: (np.empty((n, 3, 3, n_way)), np.empty((n, 3, n_way)), np.empty((n, 3, n_way))) for f in ("new", "ref")}
+
+    def looped(f):
+        @njit
+        def many(xs, parent, placement, axis, R, O, Z, reps):
+            for _ in range(reps):
+                for i in range(xs.shape[0]):
+                    f(xs[i], parent, placement, axis, R, O, Z)
+        return many
+
+    new, ref = looped(chain_poses), looped(reference)
+    new(xs, parent, placement, axis, *out["new"], 1)
+    ref(xs, parent, placement, axis, *out["ref"], 1)
+    assert all(np.array_equal(a, b) for a, b in zip(out["new"], out["ref"]))  # the same bits
+    per = 200
+
+    def fast():
+        new(xs, parent, placement, axis, *out["new"], per)
+
+    def plain():
+        ref(xs, parent, placement, axis, *out["ref"], per)
+
+    fast_s, plain_s, _ = _alternated(fast, plain, rounds=15, per=1)
+    calls = per * len(xs)
+    RESULTS["kinematics_sincos_us"], RESULTS["kinematics_two_calls_us"] = 1e6 * fast_s / calls, 1e6 * plain_s / calls
+    benchmark.extra_info.update(sincos_us=RESULTS["kinematics_sincos_us"], two_calls_us=RESULTS["kinematics_two_calls_us"])
+    benchmark.pedantic(fast, rounds=5, iterations=1)

@@ -15,7 +15,9 @@ live here once; :mod:`harness.world.scene` (vectorised numpy) and :mod:`harness.
 - :func:`forward_kinematics` -- world rotation, origin and axis of every joint of the serial
   revolute chain (:class:`harness.world.robot.KinematicChain`):
   T_k = T_parent(k) · placement[k] · Rot(axis[k], q_k);
-- :func:`sphere_center` -- a body sphere's world centre from its joint's pose.
+- :func:`sphere_center` -- a body sphere's world centre from its joint's pose;
+- :func:`sincos` -- a joint angle's sine and cosine in one libm call (the values of ``np.sin``
+  and ``np.cos``), for the kinematics loops LLVM vectorises.
 
 :func:`box_sdf` and :func:`forward_kinematics` are ``inline="always"``: numba pastes them into
 the caller (LLVM, left to itself, calls both instead: measured 3 % slower iterations for the
@@ -38,10 +40,12 @@ changes this file, recompiles them instead of loading code built from the old he
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 import numpy as np
 from numba import njit
+from numba.extending import intrinsic
 
 
 def read_only(a, dtype=np.float64) -> np.ndarray:
@@ -95,6 +99,47 @@ def cache_depends_on(namespace: dict, *modules) -> None:
         own = getattr(obj, "_own_source_stamp", cache_file._source_stamp)  # a second call replaces, not nests
         obj._own_source_stamp = own
         cache_file._source_stamp = (own, stamps)
+
+
+# the C library's sincos(x, &s, &c): glibc's computes both with the very code paths of its sin and
+# cos (the same bits, tested in tests/world/test_kernels.py); elsewhere the two calls stand
+HAVE_SINCOS = sys.platform.startswith("linux")
+
+
+@intrinsic
+def _libm_sincos(typingctx, x):
+    """(sin x, cos x) by one call of the C library's ``sincos``."""
+    from llvmlite import ir
+    from numba.core import cgutils, types
+
+    if x is not types.float64:
+        return None
+    sig = types.UniTuple(types.float64, 2)(types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [double, double.as_pointer(), double.as_pointer()]),
+            "sincos")
+        s, c = cgutils.alloca_once(builder, double), cgutils.alloca_once(builder, double)
+        builder.call(fn, [args[0], s, c])
+        return context.make_tuple(builder, signature.return_type, [builder.load(s), builder.load(c)])
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def sincos(x):
+    """``(np.sin(x), np.cos(x))`` of a float, the same values, in one libm call where there is one.
+
+    LLVM fuses a sine and a cosine of one argument into ``sincos`` only in scalar code: in a loop
+    it vectorises (the kinematics over all waypoints, :func:`~harness_plugins.optimizers.
+    chomp_kernel.chain_poses`) each lane calls ``sin`` and ``cos`` apart, ~40 % more time in the
+    trigonometry, which is a tenth of an obstacle-kernel call. An explicit call keeps it fused.
+    """
+    if HAVE_SINCOS:
+        return _libm_sincos(x)
+    return np.sin(x), np.cos(x)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -52,8 +52,7 @@ from numba import njit
 
 from harness.world import kernels as _kernels
 from harness.world.contact import DEFAULT_APPROACH_FRACTION, allowed_sphere_mask, check_approach_fraction
-from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf, read_only
-
+from harness.world.kernels import box_distance, box_sdf, cache_depends_on, cylinder_sdf, read_only, sincos
 
 # metres the clearance memo keeps below its bounds: far above the rounding of an SDF (~1e-16 m)
 MEMO_MARGIN = 1e-9
@@ -114,10 +113,10 @@ def chain_poses(xi, parent, placement, axis, R, O, Z):
     cos_q = np.empty((n, T))
     sin_q = np.empty((n, T))
     for k in range(n):
-        # waypoints innermost: LLVM fuses each cos/sin pair into one sincos call
+        # one libm sincos per joint angle (harness.world.kernels.sincos: the values of np.sin and
+        # np.cos; left to itself LLVM vectorises this loop into separate sin and cos calls)
         for t in range(T):
-            cos_q[k, t] = np.cos(xi[t, k])
-            sin_q[k, t] = np.sin(xi[t, k])
+            sin_q[k, t], cos_q[k, t] = sincos(xi[t, k])
     for k in range(n):
         j = parent[k]
         # M = R_parent @ placement rotation (kept in R[k] until the joint rotation is applied),

@@ -115,3 +115,23 @@ def test_forward_kinematics_general_axes():
         expected = [sphere_offset[s] if j < 0 else R[j] @ sphere_offset[s] + p[j] for s, j in enumerate(sphere_joint)]
         np.testing.assert_allclose(centres[t], expected, atol=1e-12)
         np.testing.assert_allclose(origins[t], p, atol=1e-12)
+
+
+def test_sincos_gives_the_values_of_np_sin_and_np_cos():
+    """kernels.sincos (one libm sincos call on Linux) must not change a bit of the kinematics."""
+    from harness.world.kernels import sincos
+
+    @njit
+    def both(x, s, c):
+        for i in range(x.shape[0]):
+            s[i], c[i] = sincos(x[i])
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-7.0, 7.0, 200_000), rng.uniform(-1e-6, 1e-6, 10_000),
+                        rng.uniform(-1e6, 1e6, 10_000), np.linspace(-np.pi, np.pi, 10_001),
+                        [0.0, -0.0, np.pi / 2, 1e300, -1e300, 5e-324, np.inf, -np.inf, np.nan]])
+    s, c = np.empty_like(x), np.empty_like(x)
+    both(x, s, c)
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(s.view(np.int64), np.sin(x).view(np.int64))
+        np.testing.assert_array_equal(c.view(np.int64), np.cos(x).view(np.int64))

@@ -11,9 +11,10 @@ import sys
 from pathlib import Path
 
 WORLD = Path(__file__).resolve().parents[2] / "harness" / "world"
-# numpy/scipy: arrays and rotations; pinocchio: kinematics; fcl: collision; numba: the shared kernels;
-# yaml: the robot data files; pybullet_data: where the URDFs and meshes those files name live
-ALLOWED_THIRD_PARTY = {"numpy", "scipy", "pinocchio", "fcl", "numba", "yaml", "pybullet_data"}
+# numpy/scipy: arrays and rotations; pinocchio: kinematics; fcl: collision; numba: the shared kernels
+# (llvmlite, numba's code generator: the libm sincos call of kernels.sincos); yaml: the robot data
+# files; pybullet_data: where the URDFs and meshes those files name live
+ALLOWED_THIRD_PARTY = {"numpy", "scipy", "pinocchio", "fcl", "numba", "llvmlite", "yaml", "pybullet_data"}
 ALLOWED_CORE = ("harness.errors", "harness.world")
 
 
