@@ -35,6 +35,7 @@ import logging
 import math
 import os
 import pickle
+import queue
 import signal
 import sys
 import threading
@@ -637,8 +638,46 @@ class _TimedOut:
     worker: str | None
 
 
+class _RunThread:
+    """A long-lived daemon thread that runs a dask worker thread's items one at a time, so that
+    :func:`_dask_task` can give up on one after its time limit.
+
+    Long-lived because a run keeps per-thread state (the robot's pinocchio ``Data``, its posed fcl
+    hulls, the obstacle field, the collision checker: ``tests/experience/test_threaded_runs.py``),
+    built once per thread; a fresh thread per item rebuilt it for every run (+1.7 to 3.3 ms of a
+    ~7 ms run, measured in process). A thread still busy with an item that ran out of time is
+    left to the worker's restart, and the next item gets a new one.
+    """
+
+    def __init__(self):
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="harness-dask-run", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            fn, item, box, done = self._jobs.get()
+            try:
+                box.append(_call(fn, item))
+            finally:
+                done.set()
+
+    def run(self, fn, item, timeout_s: float) -> tuple[bool, Any]:
+        """``(True, result)``, or ``(False, None)`` when ``timeout_s`` passed first."""
+        box: list[Any] = []
+        done = threading.Event()
+        self._jobs.put((fn, item, box, done))
+        if not done.wait(timeout_s):
+            return False, None
+        return True, box[0] if box else RunFailure("error", "the run's thread ended without a result")
+
+
+_DASK_RUN_THREADS = threading.local()  # per dask worker thread: its _RunThread
+
+
 def _dask_task(fn, hook, item, timeout_s: float | None):
-    """Runs on a dask worker: the item in a helper thread, given up on after ``timeout_s``."""
+    """Runs on a dask worker: the item in a helper thread (:class:`_RunThread`), given up on after
+    ``timeout_s``."""
     global _DASK_WORKER_READY
     if not _DASK_WORKER_READY:
         single_thread_environment()
@@ -646,12 +685,13 @@ def _dask_task(fn, hook, item, timeout_s: float | None):
     warm_once(hook, item, _DASK_WARMED)
     if timeout_s is None or not math.isfinite(timeout_s):
         return _call(fn, item)
-    box: list[Any] = []
-    thread = threading.Thread(target=lambda: box.append(_call(fn, item)), daemon=True)
-    thread.start()
-    thread.join(timeout_s)
-    if box:
-        return box[0]
+    runner = getattr(_DASK_RUN_THREADS, "runner", None)
+    if runner is None:
+        runner = _DASK_RUN_THREADS.runner = _RunThread()
+    finished, result = runner.run(fn, item, timeout_s)
+    if finished:
+        return result
+    _DASK_RUN_THREADS.runner = None  # busy with this item until the worker restarts
     try:
         from distributed import get_worker
 

@@ -129,3 +129,38 @@ def test_an_exhausted_iterator_is_not_asked_again(fake_site):
     with make_executor("process", workers=2) as ex:
         assert len(list(ex.run(fakes.task, Once(), window=1, timeout_s=60))) == 2
     assert len(asked) == 3
+
+
+_PER_THREAD = __import__("threading").local()
+
+
+def _thread_id(item):
+    """A token of the calling thread's own (a thread's ident can be reused by the next thread)."""
+    import uuid
+
+    if not hasattr(_PER_THREAD, "token"):
+        _PER_THREAD.token = uuid.uuid4().hex
+    return _PER_THREAD.token
+
+
+def test_a_dask_workers_items_share_one_run_thread_until_one_times_out():
+    """A run keeps per-thread state (pinocchio Data, posed hulls, the collision checker), so a dask
+    worker thread's items run in one long-lived helper thread; one that outlives its time limit
+    keeps that thread, and the next item gets a new one."""
+    import threading
+
+    from harness.executors import _dask_task, _TimedOut
+
+    first = [_dask_task(_thread_id, None, i, 10.0) for i in range(3)]
+    assert len(set(first)) == 1 and first[0] != _thread_id(None)
+    release = threading.Event()
+    try:
+        assert isinstance(_dask_task(lambda item: release.wait(10), None, 0, 0.05), _TimedOut)
+        after = _dask_task(_thread_id, None, 0, 10.0)
+        assert after not in (first[0], _thread_id(None))
+        assert _dask_task(_thread_id, None, 1, 10.0) == after
+        failed = _dask_task(lambda item: 1 / 0, None, 0, 10.0)  # a failing item is its result
+        assert isinstance(failed, RunFailure) and "ZeroDivisionError" in failed.message
+        assert _dask_task(_thread_id, None, 2, 10.0) == after
+    finally:
+        release.set()
