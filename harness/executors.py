@@ -659,6 +659,8 @@ class _RunThread:
             fn, item, box, done = self._jobs.get()
             try:
                 box.append(_call(fn, item))
+            except BaseException:  # noqa: BLE001 - e.g. an item's SystemExit: its result, not this thread's end
+                box.append(RunFailure("error", traceback.format_exc()))
             finally:
                 done.set()
 
@@ -669,7 +671,7 @@ class _RunThread:
         self._jobs.put((fn, item, box, done))
         if not done.wait(timeout_s):
             return False, None
-        return True, box[0] if box else RunFailure("error", "the run's thread ended without a result")
+        return True, box[0]
 
 
 _DASK_RUN_THREADS = threading.local()  # per dask worker thread: its _RunThread

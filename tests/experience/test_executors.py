@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import random
+import sys
+import threading
 
 import pytest
 
 from harness.errors import BadInputError
 from harness.executors import RunFailure, make_executor
-
 from tests.experience.dask_cluster import needs_dask
 
 
@@ -131,7 +132,7 @@ def test_an_exhausted_iterator_is_not_asked_again(fake_site):
     assert len(asked) == 3
 
 
-_PER_THREAD = __import__("threading").local()
+_PER_THREAD = threading.local()
 
 
 def _thread_id(item):
@@ -147,8 +148,6 @@ def test_a_dask_workers_items_share_one_run_thread_until_one_times_out():
     """A run keeps per-thread state (pinocchio Data, posed hulls, the collision checker), so a dask
     worker thread's items run in one long-lived helper thread; one that outlives its time limit
     keeps that thread, and the next item gets a new one."""
-    import threading
-
     from harness.executors import _dask_task, _TimedOut
 
     first = [_dask_task(_thread_id, None, i, 10.0) for i in range(3)]
@@ -161,6 +160,8 @@ def test_a_dask_workers_items_share_one_run_thread_until_one_times_out():
         assert _dask_task(_thread_id, None, 1, 10.0) == after
         failed = _dask_task(lambda item: 1 / 0, None, 0, 10.0)  # a failing item is its result
         assert isinstance(failed, RunFailure) and "ZeroDivisionError" in failed.message
+        exited = _dask_task(lambda item: sys.exit(3), None, 0, 10.0)  # ... even one that exits
+        assert isinstance(exited, RunFailure) and "SystemExit" in exited.message
         assert _dask_task(_thread_id, None, 2, 10.0) == after
     finally:
         release.set()
