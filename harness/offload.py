@@ -11,6 +11,9 @@ memory goes back to the system when the block ends. Outside the block it draws i
 :func:`submit_png` hands a picture over and returns at once, so the driver goes on (the run writes
 its leaderboard and draws the matplotlib figures meanwhile, docs/design.md §3); a
 :class:`PendingImages` holds the PNGs by name and waits for one only when it is read.
+:func:`share_figures` queues the matplotlib figures there too, behind the pictures, and the
+driver draws from the other end of the list those the child has not started
+(:class:`SharedFigures`), so neither process waits while the other still has figures to draw.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import contextvars
 import time
 from collections.abc import Mapping
 from concurrent.futures import Future
-from typing import Iterator
+from typing import Callable, Iterator
 
 _POOL: contextvars.ContextVar = contextvars.ContextVar("harness_render_pool", default=None)
 
@@ -85,28 +88,68 @@ def submit_png(picture, situation, robot, width: int = 960, height: int = 720) -
     return done
 
 
-def _figures_png(arguments: bytes) -> dict[str, bytes]:
+# in the render process: the unpickled arguments of the figures being shared, by their token (each
+# task carries the pickled bytes, since any of them may be the first the process gets)
+_FIGURE_ARGUMENTS: tuple[str, tuple] | None = None
+
+
+def _figure_png(token: str, arguments: bytes, name: str) -> bytes | None:
+    """In the child: one figure of :func:`harness.report.figures.render_figures` (``None`` when its
+    data does not exist), the arguments unpickled once per :func:`share_figures` call."""
     import pickle
 
     from harness.report.figures import render_figures
 
-    experiments, board, runs, polar_situation, only = pickle.loads(arguments)
-    return render_figures(experiments, board, runs, polar_situation, only=only)
+    global _FIGURE_ARGUMENTS
+    if _FIGURE_ARGUMENTS is None or _FIGURE_ARGUMENTS[0] != token:
+        _FIGURE_ARGUMENTS = (token, pickle.loads(arguments))
+    experiments, board, runs, polar_situation = _FIGURE_ARGUMENTS[1]
+    return render_figures(experiments, board, runs, polar_situation, only=(name,)).get(name)
 
 
-def submit_figures(experiments, board, runs, polar_situation, only) -> Future | None:
-    """:func:`harness.report.figures.render_figures` of the figures named in ``only``, drawn in the
-    child process of the enclosing :func:`render_process` (a future of their PNGs), or ``None``
-    without one: then the caller draws them itself. The arguments are pickled here and now (the
-    pool's own thread would pickle them later, while the caller may be changing ``board``)."""
+class SharedFigures:
+    """Figures drawn from both ends of one list: the render process takes them from the first on,
+    in its queue behind any picture still being drawn; :meth:`collect` draws here, from the last
+    one back, every figure the render process has not started, and waits for the others."""
+
+    def __init__(self, names: list[str], futures: list[Future]):
+        self.names, self.futures = names, futures
+        self.drawn_here: list[str] = []
+
+    def collect(self, draw: Callable[[str], bytes | None]) -> dict[str, bytes]:
+        """``{name: PNG}`` of every figure drawn, in the list's order; ``draw(name)`` draws one here."""
+        here: dict[str, bytes | None] = {}
+        for name, future in zip(reversed(self.names), reversed(self.futures)):
+            if future.cancel():  # still queued: the render process has not taken it
+                here[name] = draw(name)
+                self.drawn_here.append(name)
+        out = {}
+        for name, future in zip(self.names, self.futures):
+            png = here[name] if name in here else future.result()
+            if png is not None:
+                out[name] = png
+        return out
+
+
+def share_figures(experiments, board, runs, polar_situation, names) -> SharedFigures | None:
+    """The figures ``names`` of :func:`harness.report.figures.render_figures`, shared between the
+    child process of the enclosing :func:`render_process` and the caller (:class:`SharedFigures`),
+    or ``None`` without one: then the caller draws them all. The arguments are pickled here and
+    now, once (the caller may change ``board`` later); only ``board["experiments"]`` is read, and
+    only replication 0 of ``runs``, as render_figures itself keeps."""
     import pickle
+    import uuid
 
     pool = _POOL.get()
     if pool is None:
         return None
-    arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, runs, polar_situation, tuple(only)),
+    if runs is not None and "replication" in runs.columns:
+        runs = runs[runs["replication"] == 0]
+    arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, runs, polar_situation),
                              protocol=pickle.HIGHEST_PROTOCOL)
-    return pool.submit(_figures_png, arguments)
+    token = uuid.uuid4().hex
+    names = list(names)
+    return SharedFigures(names, [pool.submit(_figure_png, token, arguments, name) for name in names])
 
 
 class PendingImages(Mapping):

@@ -55,6 +55,19 @@ def ctrl_c_as_in_a_terminal() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def wait_for_file(path: str, timeout_s: float = 60.0) -> bool:
+    """Block until ``path`` exists (a task a test sends to a child process to keep it busy until
+    the test says so; importable there, unlike a test module's functions). False on timeout."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not os.path.exists(path):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def write_suite(directory, text: str, name: str = "suite.yaml") -> Path:
     """``text`` written to ``directory/name``; the path."""
     path = Path(directory) / name

@@ -383,6 +383,12 @@ def validation_searches(result: ExperimentResult) -> Figure | None:
 PAPER_FIGURES = ("fig9_left.png", "fig9_right.png", "fig8_similarity.png", "fig4_polar.png", "fig6_truncation.png")
 
 
+def figure_names(experiments: Sequence[ExperimentResult]) -> list[str]:
+    """The file names :func:`render_figures` may draw, in its order (the paper's first); a figure
+    whose data does not exist is among them and comes out of it undrawn."""
+    return [*PAPER_FIGURES, *(f"{kind}_{e.name}.png" for e in experiments for kind in ("paired", "validation"))]
+
+
 def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, Any],
                    runs: pd.DataFrame | None, polar_situation: str | None,
                    only: Sequence[str] | None = None, skip: Sequence[str] = ()) -> dict[str, bytes]:

@@ -11,7 +11,7 @@ from typing import Mapping, Sequence
 import pandas as pd
 
 from harness.evaluation import ExperimentResult
-from harness.offload import PendingImages, submit_figures
+from harness.offload import PendingImages, share_figures
 from harness.progress import advance
 from harness.report.leaderboard import build_leaderboard, leaderboard_frame, leaderboard_markdown
 
@@ -103,15 +103,14 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     report = suite.report
     board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
     draw_figures, polar = figures and report.figures, _polar_situation(suite)
-    # the paper's figures go to the render process when its pictures are drawn already (a suite of
-    # several replications submits them after the first): drawn there while this process writes
-    # the tables and draws the per-experiment figures, the same PNGs in half the time
-    offloaded = None
+    # with a render process, the figures are shared with it: it draws them from the first on, once
+    # any picture still queued there is done, while this process writes the tables; then this
+    # process draws, from the last back, those it has not started (the same PNGs, byte for byte)
+    shared = None
     if draw_figures:
-        from harness.report.figures import PAPER_FIGURES, render_figures  # matplotlib: only to draw
+        from harness.report.figures import figure_names, render_figures  # matplotlib: only to draw
 
-        if not isinstance(extra_images, PendingImages) or extra_images.done():
-            offloaded = submit_figures(experiments, board, runs, polar, PAPER_FIGURES)
+        shared = share_figures(experiments, board, runs, polar, figure_names(experiments))
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))
@@ -132,10 +131,11 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     images: dict[str, bytes] = {}
     if draw_figures:
         advance(0, "figures")
-        mine = render_figures(experiments, board, runs, polar, skip=PAPER_FIGURES if offloaded else ())
-        if offloaded is not None:
-            images.update(offloaded.result())  # in render_figures' own order: the paper's come first
-        images.update(mine)
+        if shared is None:
+            images.update(render_figures(experiments, board, runs, polar))
+        else:  # in render_figures' own order: the paper's come first
+            images.update(shared.collect(
+                lambda name: render_figures(experiments, board, runs, polar, only=(name,)).get(name)))
     if extra_images:
         advance(0, "pictures")
     for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here

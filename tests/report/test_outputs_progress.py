@@ -63,37 +63,88 @@ def test_a_wait_for_the_pictures_is_named_and_comes_after_every_table(tmp_path, 
     assert (run / "figures" / "fig7_main.png").read_bytes() == PNG
 
 
-def test_the_paper_figures_are_drawn_in_the_render_process_once_its_pictures_are_done(
-        tmp_path, tables, main_experiment, dataset, monkeypatch):
-    """With the pictures drawn already (a suite of several replications submits them early), the
-    render process draws the paper's figures while the driver writes the tables and draws the
-    per-experiment ones: the same files, byte for byte, as when the driver draws them all."""
+def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkeypatch, keep_busy: bool):
+    """The figure files of write_outputs drawn by the driver alone, and shared with a render
+    process that is idle or (``keep_busy``) busy, as with pictures still being drawn, until the
+    driver has taken every figure it can; with the share itself and the figures drawn there."""
+    import threading
+    import time
+
     import harness.report.write as write
-    from harness.offload import render_process
+    from harness.offload import _POOL, render_process
+    from tests.helpers import wait_for_file
 
     suite, path = make_suite(tmp_path)
     runs = runs_table(*tables.values())
     write_outputs(tmp_path / "alone", suite, path, [main_experiment], runs, None, dataset)
-    offloaded = []
-    real_submit = write.submit_figures
+    shares, flag = [], tmp_path / "release"
+    real_share = write.share_figures
 
-    def submit(*args):
-        future = real_submit(*args)
-        offloaded.append(future)
-        return future
+    def release_when_the_driver_has_its_share(shared):
+        # the two figures queued behind the busy task are the child's; the driver takes the rest
+        deadline = time.monotonic() + 60
+        while len(shared.drawn_here) < len(shared.names) - 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        flag.touch()
 
-    monkeypatch.setattr(write, "submit_figures", submit)
+    def share(*args):
+        shared = real_share(*args)
+        shares.append(shared)
+        if keep_busy:
+            threading.Thread(target=release_when_the_driver_has_its_share, args=(shared,), daemon=True).start()
+        return shared
+
+    monkeypatch.setattr(write, "share_figures", share)
     done: Future = Future()
     done.set_result(PNG)
     pictures = PendingImages()
     pictures.add("fig7_main.png", done)
     with render_process():
+        _POOL.get().submit(time.sleep, 0.0).result()  # the child started (its imports are not the test's)
+        busy = _POOL.get().submit(wait_for_file, str(flag)) if keep_busy else None
         write_outputs(tmp_path / "split", suite, path, [main_experiment], runs, None, dataset, extra_images=pictures)
-    assert len(offloaded) == 1 and offloaded[0] is not None
-    drawn_there = offloaded[0].result()
-    assert drawn_there and set(drawn_there) <= {"fig9_left.png", "fig9_right.png", "fig8_similarity.png",
-                                                "fig4_polar.png", "fig6_truncation.png"}
+        assert busy is None or busy.result() is True
     alone = {p.name: p.read_bytes() for p in (tmp_path / "alone" / "figures").iterdir()}
     split = {p.name: p.read_bytes() for p in (tmp_path / "split" / "figures").iterdir()}
     assert split.pop("fig7_main.png") == PNG
-    assert split == alone and len(alone) > len(drawn_there)
+    assert len(shares) == 1 and shares[0] is not None
+    shared = shares[0]
+    there = [n for n, f in zip(shared.names, shared.futures) if not f.cancelled()]
+    return alone, split, shared, there
+
+
+def test_a_busy_render_process_leaves_the_figures_to_the_driver(tmp_path, tables, main_experiment, dataset,
+                                                                monkeypatch):
+    """While the render process still draws (pictures), the driver draws, from the last one back,
+    every figure the child has not taken (only the two its pool queues behind the current task):
+    the same files, byte for byte, as when the driver draws them all."""
+    alone, split, shared, there = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
+                                                            monkeypatch, keep_busy=True)
+    assert split == alone and len(alone) >= 4
+    assert there == shared.names[:2]
+    assert shared.drawn_here == list(reversed(shared.names[2:]))
+
+
+def test_an_idle_render_process_draws_the_first_figures_while_the_driver_writes_the_tables(
+        tmp_path, tables, main_experiment, dataset, monkeypatch):
+    """With the pictures drawn already (a suite of several replications submits them early), the
+    render process takes the figures from the first one on while the driver writes the tables,
+    and the driver draws from the last one back what is left: every figure once, in one of the
+    two processes, and the same files, byte for byte, as when the driver draws them all."""
+    alone, split, shared, there = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
+                                                            monkeypatch, keep_busy=False)
+    assert split == alone
+    assert there and there == shared.names[:len(there)]  # the child's share is a prefix of the list
+    assert sorted(there + shared.drawn_here) == sorted(shared.names)
+    assert not set(there) & set(shared.drawn_here)
+
+
+def test_render_figures_draws_in_the_order_of_figure_names(tables, main_experiment, dataset):
+    """The shared list is render_figures' own order (the report shows them so) and every name in it."""
+    from harness.report.figures import figure_names, render_figures
+    from harness.report.leaderboard import build_leaderboard
+
+    board = build_leaderboard("s", [main_experiment], dataset, n_boot=50, seed=0)
+    drawn = render_figures([main_experiment], board, runs_table(*tables.values()), None)
+    names = figure_names([main_experiment])
+    assert len(drawn) >= 3 and list(drawn) == [n for n in names if n in drawn]
