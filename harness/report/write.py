@@ -103,14 +103,18 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     report = suite.report
     board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
     draw_figures, polar = figures and report.figures, _polar_situation(suite)
-    # with a render process, the figures are shared with it: it draws them from the first on, once
-    # any picture still queued there is done, while this process writes the tables; then this
-    # process draws, from the last back, those it has not started (the same PNGs, byte for byte)
+    # once the render process has drawn the pictures (a suite of several replications submits them
+    # after the first), the figures are shared with it: it draws them from the first on while this
+    # process writes the tables, then this process draws, from the last back, those it has not
+    # started (the same PNGs, byte for byte). While it still draws pictures, figures queued behind
+    # them would only wait there (and its first one pays for importing matplotlib and pandas):
+    # this process draws them all, as it would without a render process
     shared = None
     if draw_figures:
         from harness.report.figures import figure_names, render_figures  # matplotlib: only to draw
 
-        shared = share_figures(experiments, board, runs, polar, figure_names(experiments))
+        if not isinstance(extra_images, PendingImages) or extra_images.done():
+            shared = share_figures(experiments, board, runs, polar, figure_names(experiments))
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))

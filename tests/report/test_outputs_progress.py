@@ -148,3 +148,24 @@ def test_render_figures_draws_in_the_order_of_figure_names(tables, main_experime
     drawn = render_figures([main_experiment], board, runs_table(*tables.values()), None)
     names = figure_names([main_experiment])
     assert len(drawn) >= 3 and list(drawn) == [n for n in names if n in drawn]
+
+
+def test_while_the_pictures_are_drawn_the_driver_draws_every_figure(tmp_path, tables, main_experiment, dataset,
+                                                                  monkeypatch):
+    """Figures queued behind pictures still being drawn would wait there: none is shared then."""
+    import harness.report.write as write
+    from harness.offload import render_process
+
+    suite, path = make_suite(tmp_path)
+    shares = []
+    monkeypatch.setattr(write, "share_figures", lambda *args: shares.append(args))
+    drawing: Future = Future()
+    pictures = PendingImages()
+    pictures.add("fig7_main.png", drawing)
+    threading.Timer(2.0, drawing.set_result, (PNG,)).start()  # done only after the check
+    with render_process():
+        write_outputs(tmp_path / "run", suite, path, [main_experiment], runs_table(*tables.values()), None, dataset,
+                      extra_images=pictures)
+    assert shares == []
+    figures = {p.name for p in (tmp_path / "run" / "figures").iterdir()}
+    assert {"fig7_main.png", "paired_main.png", "validation_main.png"} <= figures
