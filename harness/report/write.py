@@ -114,7 +114,12 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         from harness.report.figures import figure_names, render_figures  # matplotlib: only to draw
 
         if not isinstance(extra_images, PendingImages) or extra_images.done():
-            shared = share_figures(experiments, board, runs, polar, figure_names(experiments))
+            # the child starts about a second before this process is done with the tables, and pays
+            # ~0.8 s for its imports, so it gets the largest figures first: the paired win rates (a
+            # label per method pair; 1.4-1.6 s for fig9_main's 18 rows, against ~0.2 s for a paper figure)
+            order = figure_names(experiments)
+            shared = share_figures(experiments, board, runs, polar,
+                                   sorted(order, key=lambda name: not name.startswith("paired_")))
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))
@@ -137,9 +142,9 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         advance(0, "figures")
         if shared is None:
             images.update(render_figures(experiments, board, runs, polar))
-        else:  # in render_figures' own order: the paper's come first
-            images.update(shared.collect(
-                lambda name: render_figures(experiments, board, runs, polar, only=(name,)).get(name)))
+        else:
+            drawn = shared.collect(lambda name: render_figures(experiments, board, runs, polar, only=(name,)).get(name))
+            images.update((name, drawn[name]) for name in order if name in drawn)  # render_figures' own order
     if extra_images:
         advance(0, "pictures")
     for name, png in (extra_images or {}).items():  # pictures still being drawn are waited for here

@@ -63,6 +63,12 @@ def test_a_wait_for_the_pictures_is_named_and_comes_after_every_table(tmp_path, 
     assert (run / "figures" / "fig7_main.png").read_bytes() == PNG
 
 
+def _report_figures(run) -> list[str]:
+    import re
+
+    return re.findall(r"<figure id='([^']+)'>", (run / "report.html").read_text("utf-8"))
+
+
 def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkeypatch, keep_busy: bool):
     """The figure files of write_outputs drawn by the driver alone, and shared with a render
     process that is idle or (``keep_busy``) busy, as with pictures still being drawn, until the
@@ -107,6 +113,8 @@ def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkey
     alone = {p.name: p.read_bytes() for p in (tmp_path / "alone" / "figures").iterdir()}
     split = {p.name: p.read_bytes() for p in (tmp_path / "split" / "figures").iterdir()}
     assert split.pop("fig7_main.png") == PNG
+    # the report shows the figures in render_figures' order whoever drew them (the pictures after)
+    assert _report_figures(tmp_path / "split") == _report_figures(tmp_path / "alone") + ["fig7_main.png"]
     assert len(shares) == 1 and shares[0] is not None
     shared = shares[0]
     there = [n for n, f in zip(shared.names, shared.futures) if not f.cancelled()]
@@ -134,6 +142,7 @@ def test_an_idle_render_process_draws_the_first_figures_while_the_driver_writes_
     alone, split, shared, there = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
                                                             monkeypatch, keep_busy=False)
     assert split == alone
+    assert shared.names[0] == "paired_main.png"  # the largest figure goes to the child first
     assert there and there == shared.names[:len(there)]  # the child's share is a prefix of the list
     assert sorted(there + shared.drawn_here) == sorted(shared.names)
     assert not set(there) & set(shared.drawn_here)
