@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
 import numpy as np
 from harness_plugins.learners._common import CostRegressor, fit_scaler, standardise
 
@@ -31,6 +34,54 @@ def _flat_parameters(tensors):
         view.grad = grad.view_as(t)
         views.append(view)
     return (*views, flat)
+
+
+@contextlib.contextmanager
+def _dynamo_left_unimported():
+    """Build a torch optimizer without importing ``torch._dynamo`` (~1 s and ~100 MB per process).
+
+    ``Optimizer.__init__`` calls ``add_param_group``, which torch wraps in ``torch._disable_dynamo``:
+    its first call imports the compiler stack only to mark the method as one torch.compile must
+    not trace. Nothing here is compiled, so inside this block the method's cached "disabled"
+    version (the ``__dynamo_disable`` attribute that wrapper looks up on the plain function) is
+    the plain function itself; on exit that entry is removed again, so the caller's process is
+    left as it was. A torch whose wrapper looks different, or a process that has imported
+    ``torch._dynamo`` already, is left alone.
+    """
+    import torch
+
+    plain = getattr(torch.optim.Optimizer.add_param_group, "__wrapped__", None)
+    seeded = (plain is not None and "torch._dynamo" not in sys.modules
+              and getattr(plain, _DYNAMO_DISABLE, None) is None)
+    if seeded:
+        setattr(plain, _DYNAMO_DISABLE, plain)
+    try:
+        yield
+    finally:
+        if seeded and getattr(plain, _DYNAMO_DISABLE, None) is plain:
+            delattr(plain, _DYNAMO_DISABLE)
+
+
+# where torch._disable_dynamo caches the disabled version of a function (torch/_compile.py)
+_DYNAMO_DISABLE = "__dynamo_disable"
+
+
+def _set_deterministic(mode: bool, warn_only: bool) -> None:
+    """``torch.use_deterministic_algorithms(mode, warn_only=warn_only)`` for eager code.
+
+    The public function also sets ``torch._inductor.config.deterministic``, and importing that
+    config imports the compiler stack (``torch._inductor``, ``torch._dynamo``: ~1 s per process).
+    Nothing here is compiled, so while no one has imported that config, only the flag eager
+    operators read is set (the one the public function sets, through the same call); once
+    someone has, the public function keeps both in step.
+    """
+    import torch
+
+    setter = getattr(torch._C, "_set_deterministic_algorithms", None)
+    if setter is None or "torch._inductor.config" in sys.modules:
+        torch.use_deterministic_algorithms(mode, warn_only=warn_only)
+    else:
+        setter(mode, warn_only=warn_only)
 
 
 class NeuralNet(CostRegressor):
@@ -111,7 +162,7 @@ class NeuralNet(CostRegressor):
         try:
             # Global torch settings are restored afterwards: a learner must not change its caller's.
             torch.set_num_threads(1)
-            torch.use_deterministic_algorithms(True)
+            _set_deterministic(True, warn_only=False)
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(self.random_state)
                 hidden = torch.nn.Linear(X.shape[1], int(self.hidden_size), dtype=torch.float64)
@@ -119,10 +170,11 @@ class NeuralNet(CostRegressor):
             W1, b1, W2, b2, flat = _flat_parameters([hidden.weight, hidden.bias, out.weight, out.bias])
             # One flat parameter in the order torch's L-BFGS would concatenate the four: the same
             # vectors, gradients and steps, without its per-tensor bookkeeping on every evaluation.
-            optimizer = torch.optim.LBFGS(
-                [flat], lr=1.0, max_iter=int(self.max_iter), history_size=20,
-                tolerance_grad=1e-6, tolerance_change=1e-9, line_search_fn="strong_wolfe",
-            )
+            with _dynamo_left_unimported():
+                optimizer = torch.optim.LBFGS(
+                    [flat], lr=1.0, max_iter=int(self.max_iter), history_size=20,
+                    tolerance_grad=1e-6, tolerance_change=1e-9, line_search_fn="strong_wolfe",
+                )
             weight_decay = self.weight_decay
 
             def loss_of() -> torch.Tensor:
@@ -140,7 +192,7 @@ class NeuralNet(CostRegressor):
                 self.loss_ = float(loss_of())
         finally:
             torch.set_num_threads(threads)
-            torch.use_deterministic_algorithms(deterministic, warn_only=warn_only)
+            _set_deterministic(deterministic, warn_only=warn_only)
 
         self.W1_ = W1.detach().numpy().T.copy()
         self.b1_ = b1.detach().numpy().copy()

@@ -164,3 +164,34 @@ def test_a_suite_without_the_neural_net_never_imports_its_module():
         print(json.dumps({"modules": sorted(m.name for m in pm.modules), "torch": "torch" in sys.modules}))
     """)
     assert got == {"modules": ["baselines", "goalset_chomp", "ioc", "minimal_features"], "torch": False}
+
+
+def test_a_neural_net_fit_leaves_torchs_compiler_stack_unimported():
+    """The fit runs eagerly: importing torch._inductor (torch.use_deterministic_algorithms sets its
+    config) and torch._dynamo (torch.optim wraps add_param_group to keep torch.compile out of it)
+    cost each worker ~1 s. Deterministic mode is still on during the L-BFGS, the caller's mode comes
+    back, the predictions are those of a fit with the public calls, and torch is left as it was."""
+    got = _run_python("""
+        import json, sys
+        import torch
+        from harness_plugins.learners.neural_net import NeuralNet
+        from harness.checks import synthetic_goal_table
+
+        table = synthetic_goal_table(5, seed=1)
+        seen, step = [], torch.optim.LBFGS.step
+        def recording_step(self, closure):
+            seen.append(torch.are_deterministic_algorithms_enabled())
+            return step(self, closure)
+        torch.optim.LBFGS.step = recording_step
+        lean = NeuralNet(max_iter=20).fit(table).score(table).tolist()
+        plain = torch.optim.Optimizer.add_param_group.__wrapped__
+        out = {"dynamo": "torch._dynamo" in sys.modules, "inductor": "torch._inductor" in sys.modules,
+               "cache_left": hasattr(plain, "__dynamo_disable"), "deterministic_in_fit": seen,
+               "deterministic_after": torch.are_deterministic_algorithms_enabled()}
+        import torch._inductor.config  # now the public calls run: the same predictions
+        out["same_with_public_calls"] = NeuralNet(max_iter=20).fit(table).score(table).tolist() == lean
+        out["inductor_flag_after"] = torch._inductor.config.deterministic
+        print(json.dumps(out))
+    """)
+    assert got == {"dynamo": False, "inductor": False, "cache_left": False, "deterministic_in_fit": [True, True],
+                   "deterministic_after": False, "same_with_public_calls": True, "inductor_flag_after": False}
