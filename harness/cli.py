@@ -219,7 +219,39 @@ def _print_leaderboard(board: dict) -> None:
 
 
 def main():  # console script entry point
-    cli(prog_name="harness")
+    """``harness``: the command, then an exit without the interpreter's teardown.
+
+    Once a command has returned, its files are written, closed and renamed into place and the
+    store committed and closed; what is left of a normal exit is the interpreter freeing every
+    module and object one by one: ~0.8 s after a run, which has loaded pandas, matplotlib and
+    scipy (a twentieth of the quickstart). So the streams are flushed, the ``atexit`` handlers run
+    (logging's shutdown, multiprocessing's finalizers among them), and the process leaves with
+    ``os._exit`` and the command's exit code, as the worker processes do (docs/design.md §7).
+    A thread still running, or an exit code that is not a number, gets the normal exit instead.
+    """
+    try:
+        cli(prog_name="harness")
+        code = 0
+    except SystemExit as exc:
+        code = 0 if exc.code is None else exc.code
+    _leave(code)
+
+
+def _leave(code) -> None:
+    import atexit
+    import os
+    import threading
+
+    if not isinstance(code, int) or threading.active_count() > 1:
+        sys.exit(code)
+    atexit._run_exitfuncs()  # what a normal exit runs before the teardown (registered handlers only)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed or broken stream (a pipe whose reader left)
+            if stream is sys.stdout and code == 0:
+                code = 120  # what Python's own exit returns when it cannot flush stdout
+    os._exit(code)
 
 
 if __name__ == "__main__":
