@@ -492,9 +492,33 @@ def optimizer_params(optimizer: Any, given: Mapping[str, Any]) -> dict[str, Any]
     if not callable(get_params):
         return dict(given)
     try:
+        if getattr(type(optimizer), "get_params", None) is Estimator.get_params:
+            return _init_params(optimizer)
         return dict(get_params(deep=False))
     except Exception:  # noqa: BLE001 - a plugin without sklearn-style params keys on what it was given
         return dict(given)
+
+
+def _init_params(obj: Estimator) -> dict[str, Any]:
+    """``obj.get_params(deep=False)`` without importing scikit-learn: the driver keys every run on
+    its optimizer's parameters before the experience starts, and importing scikit-learn for that
+    (~0.7 s, ``scipy.stats`` included) held up the workers, which import it for the fits anyway.
+    BaseEstimator's own rule (``_get_param_names``): the ``__init__`` parameters but ``self`` and
+    ``**kwargs``, sorted, each read back as the attribute of that name; a ``*args`` is refused.
+    ``tests/core/test_estimator_api.py`` holds it to scikit-learn's for every built-in plugin."""
+    import inspect
+
+    init = type(obj).__init__
+    init = getattr(init, "deprecated_original", init)
+    if init is object.__init__:
+        return {}
+    names = []
+    for p in inspect.signature(init).parameters.values():
+        if p.kind == p.VAR_POSITIONAL:
+            raise RuntimeError(f"{type(obj).__name__} takes *args: scikit-learn estimators may not")
+        if p.name != "self" and p.kind != p.VAR_KEYWORD:
+            names.append(p.name)
+    return {name: getattr(obj, name) for name in sorted(names)}
 
 
 def result_extras(result: Any) -> dict[str, Any]:

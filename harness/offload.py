@@ -21,9 +21,8 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future
-from typing import Callable, Iterator
 
 _POOL: contextvars.ContextVar = contextvars.ContextVar("harness_render_pool", default=None)
 

@@ -24,7 +24,7 @@ def _harness_in_process(tmp_path, argv: list[str], before: str = "") -> subproce
         main()
     """)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # a pipe buffers, as it usually does
-    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO, env=env,
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO, env=env, check=False,
                           timeout=120)
 
 

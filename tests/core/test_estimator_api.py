@@ -3,6 +3,9 @@
 sklearn.base.BaseEstimator gives for the same class, and every built-in plugin survives a clone."""
 
 import pickle
+import subprocess
+import sys
+import textwrap
 
 import pytest
 from sklearn.base import BaseEstimator, clone
@@ -104,3 +107,59 @@ def test_every_builtin_plugin_clones_and_round_trips():
             twin = clone(est)
             assert type(twin) is type(est) and twin.get_params(deep=False) == params, (kind, name)
             assert est.set_params(**params) is est and est.get_params(deep=False) == params, (kind, name)
+
+
+def test_the_drivers_parameter_read_is_sklearns_get_params():
+    """harness.api.optimizer_params keys every run on its optimizer's parameters without importing
+    scikit-learn (_init_params): the same names, order and values as BaseEstimator.get_params for
+    every built-in plugin (defaults and given values), for the classes above, and a *args refused."""
+    from harness.api import _init_params, optimizer_params
+
+    pm = get_plugin_manager(lazy=False)
+    for kind in ("optimizers", "features", "learners"):
+        for name in pm.names(kind):
+            est = pm.create(kind, name)
+            want = est.get_params(deep=False)
+            assert list(_init_params(est).items()) == list(want.items()), (kind, name)
+    chomp = pm.create("optimizers", "goalset_chomp", max_iterations=7)
+    assert optimizer_params(chomp, {"max_iterations": 7}) == chomp.get_params(deep=False)
+    assert optimizer_params(chomp, {})["max_iterations"] == 7
+    ours, ref = _pair(C=3.0)
+    assert list(_init_params(ours)) == list(ref.get_params(deep=False))
+    assert _plain(_init_params(ours)) == _plain(ref.get_params(deep=False))
+
+    class Star(Optimizer):
+        def __init__(self, *args, step=0.1):
+            self.step = step
+
+    with pytest.raises(RuntimeError):
+        _init_params(Star())
+    with pytest.raises(RuntimeError):
+        type("StarRef", (BaseEstimator,), {"__init__": Star.__init__})._get_param_names()  # sklearn's own refusal
+
+
+def test_an_optimizers_own_get_params_is_what_keys_its_runs():
+    from harness.api import optimizer_params
+
+    class Custom(Optimizer):
+        def __init__(self, step=0.1):
+            self.step = step
+
+        def get_params(self, deep=True):
+            return {"step": self.step, "extra": "own"}
+
+    assert optimizer_params(Custom(step=0.2), {}) == {"step": 0.2, "extra": "own"}
+
+
+def test_a_run_keys_its_specs_without_importing_scikit_learn():
+    from tests.helpers import REPO
+
+    code = textwrap.dedent("""
+        import sys
+        from harness.experience import optimizer_identity
+        from harness.plugins import get_plugin_manager
+        identity = optimizer_identity(get_plugin_manager(lazy=True), "goalset_chomp", {"max_iterations": 50})
+        print(identity.params["max_iterations"], "sklearn" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300, check=True)
+    assert out.stdout.split() == ["50", "False"]
