@@ -119,6 +119,8 @@ class Estimator:
     ``harness validate`` — which never calls these methods — took 3 s (issue 19 item 2). The methods
     are not rewritten here: each runs scikit-learn's own on a view of the object (:func:`_as_sklearn`),
     so parameters, nested ``component__param`` names, ``clone`` and the repr are exactly scikit-learn's.
+    One read is done here without scikit-learn: the driver's key of every run on its optimizer's
+    parameters (:func:`optimizer_params`), by BaseEstimator's own rule and held to it by the tests.
     Not carried over: ``isinstance(obj, BaseEstimator)`` is false, BaseEstimator's other members (HTML
     repr, tags, metadata routing) are absent, and a subclass's own ``get_params`` override is not what
     ``set_params`` and the repr call; the harness uses none of these.
