@@ -153,6 +153,11 @@ class Executor:
             warm_up: Callable[[Any], Any] | None = None) -> Iterator[tuple[Any, Any]]:
         raise NotImplementedError
 
+    def start_workers(self) -> None:
+        """Start the workers now instead of at the first item, for a caller that knows work is
+        coming and has work of its own to do meanwhile (a run: loading the suite's robot and
+        checking numba's cache); optional, a no-op by default."""
+
     def close(self) -> None:
         pass
 
@@ -461,6 +466,13 @@ class ProcessExecutor(Executor):
     @property
     def default_window(self) -> int:
         return (self.depth + 1) * self.workers
+
+    def start_workers(self) -> None:
+        """Spawn the whole pool now: a worker takes ~0.7 s to start (a fresh interpreter importing
+        the harness), which :meth:`run` otherwise waits for at its first item. Their "ready"
+        messages are read by the next :meth:`run`, as for workers it starts itself."""
+        while len(self._pool) < self.workers:
+            self._spawn()
 
     def _spawn(self) -> _Worker:
         self._started += 1

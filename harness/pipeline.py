@@ -107,6 +107,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
             images = None
             pictures = shard is None and suite.report.render and suite.report.figures
             with make_executor(executor, workers=workers, scheduler=scheduler) as ex:
+                ex.start_workers()  # they start up while this process checks numba's cache below
                 # the optimizer's kernels compile in the background while the goal sets are built
                 warm = KernelWarmUp(suite.optimizer.plugin, plugins.get("optimizers", suite.optimizer.plugin).origin,
                                     suite.robot, ex).start()

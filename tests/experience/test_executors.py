@@ -165,3 +165,22 @@ def test_a_dask_workers_items_share_one_run_thread_until_one_times_out():
         assert _dask_task(_thread_id, None, 2, 10.0) == after
     finally:
         release.set()
+
+
+@pytest.mark.parametrize("kind", ["serial", "process"])
+def test_workers_started_ahead_are_the_ones_the_first_run_uses(fake_site, kind):
+    """start_workers() spawns the pool at once (a run overlaps their start-up with its own work);
+    the first run then starts no worker of its own and gives the serial executor's results."""
+    import harness_test_fakes as fakes
+
+    items = [{"value": v} for v in range(8)]
+    reference = _results("serial", items)
+    with make_executor(kind, workers=2) as ex:
+        ex.start_workers()
+        early = [w.process.pid for w in getattr(ex, "_pool", [])]
+        assert len(early) == (2 if kind == "process" else 0)
+        got = {item["value"]: result for item, result in ex.run(fakes.task, items, timeout_s=60)}
+        assert [w.process.pid for w in getattr(ex, "_pool", [])] == early  # no worker spawned by run()
+    assert {v: r["digest"] for v, r in got.items()} == {v: r["digest"] for v, r in reference.items()}
+    if kind == "process":
+        assert {r["pid"] for r in got.values()} <= set(early)
