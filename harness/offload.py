@@ -11,8 +11,8 @@ memory goes back to the system when the block ends. Outside the block it draws i
 :func:`submit_png` hands a picture over and returns at once, so the driver goes on (the run writes
 its leaderboard and draws the matplotlib figures meanwhile, docs/design.md §3); a
 :class:`PendingImages` holds the PNGs by name and waits for one only when it is read.
-:func:`share_figures` queues the matplotlib figures there too, behind the pictures, and the
-driver draws from the other end of the list those the child has not started
+:func:`share_figures` hands the matplotlib figures there too, one at a time once the pictures are
+drawn, while the driver draws from the other end of the list those the child has not taken
 (:class:`SharedFigures`), so neither process waits while the other still has figures to draw.
 """
 
@@ -107,35 +107,75 @@ def _figure_png(token: str, arguments: bytes, name: str) -> bytes | None:
 
 
 class SharedFigures:
-    """Figures drawn from both ends of one list: the render process takes them from the first on,
-    in its queue behind any picture still being drawn; :meth:`collect` draws here, from the last
-    one back, every figure the render process has not started, and waits for the others."""
+    """Figures drawn from both ends of one list by the render process and the caller.
 
-    def __init__(self, names: list[str], futures: list[Future]):
-        self.names, self.futures = names, futures
+    A thread of the caller's hands the render process one figure at a time from the first on,
+    once ``after`` (the pictures still being drawn there) is done: a figure queued behind them
+    would only wait. :meth:`collect` draws here, from the last one back, every figure that thread
+    has not taken, then waits for the one in flight. A figure the render process fails to draw
+    (it died, say) is drawn here too, so the outputs never depend on it.
+    """
+
+    def __init__(self, pool, token: str, arguments: bytes, names: list[str], after=()):
+        import threading
+
+        self.names = list(names)
+        self.drawn_there: list[str] = []  # in the order the render process finished them
         self.drawn_here: list[str] = []
+        self._pool, self._token, self._arguments = pool, token, arguments
+        self._front, self._back = 0, len(self.names) - 1  # next for the render process / for here
+        self._pngs: dict[str, bytes | None] = {}
+        self._lock = threading.Lock()
+        self._after = list(after)
+        self._feeder = threading.Thread(target=self._feed, name="harness-shared-figures", daemon=True)
+        self._feeder.start()
+
+    def _take_front(self) -> str | None:
+        with self._lock:
+            if self._front > self._back:
+                return None
+            self._front += 1
+            return self.names[self._front - 1]
+
+    def _take_back(self) -> str | None:
+        with self._lock:
+            if self._back < self._front:
+                return None
+            self._back -= 1
+            return self.names[self._back + 1]
+
+    def _feed(self) -> None:
+        import concurrent.futures
+
+        concurrent.futures.wait(self._after)
+        while (name := self._take_front()) is not None:
+            try:
+                png = self._pool.submit(_figure_png, self._token, self._arguments, name).result()
+            except Exception:  # noqa: BLE001 - drawn here instead (collect), never lost
+                return
+            self._pngs[name] = png
+            self.drawn_there.append(name)
 
     def collect(self, draw: Callable[[str], bytes | None]) -> dict[str, bytes]:
         """``{name: PNG}`` of every figure drawn, in the list's order; ``draw(name)`` draws one here."""
-        here: dict[str, bytes | None] = {}
-        for name, future in zip(reversed(self.names), reversed(self.futures)):
-            if future.cancel():  # still queued: the render process has not taken it
-                here[name] = draw(name)
+        while (name := self._take_back()) is not None:
+            self._pngs[name] = draw(name)
+            self.drawn_here.append(name)
+        self._feeder.join()
+        for name in self.names:
+            if name not in self._pngs:  # the render process failed on it
+                self._pngs[name] = draw(name)
                 self.drawn_here.append(name)
-        out = {}
-        for name, future in zip(self.names, self.futures):
-            png = here[name] if name in here else future.result()
-            if png is not None:
-                out[name] = png
-        return out
+        return {name: self._pngs[name] for name in self.names if self._pngs[name] is not None}
 
 
-def share_figures(experiments, board, runs, polar_situation, names) -> SharedFigures | None:
+def share_figures(experiments, board, runs, polar_situation, names, after=()) -> SharedFigures | None:
     """The figures ``names`` of :func:`harness.report.figures.render_figures`, shared between the
-    child process of the enclosing :func:`render_process` and the caller (:class:`SharedFigures`),
-    or ``None`` without one: then the caller draws them all. The arguments are pickled here and
-    now, once (the caller may change ``board`` later); only ``board["experiments"]`` is read, and
-    only replication 0 of ``runs``, as render_figures itself keeps."""
+    child process of the enclosing :func:`render_process`, once the futures ``after`` are done,
+    and the caller (:class:`SharedFigures`), or ``None`` without one: then the caller draws them
+    all. The arguments are pickled here and now, once (the caller may change ``board`` later);
+    only ``board["experiments"]`` is read, and only replication 0 of ``runs``, as render_figures
+    itself keeps."""
     import pickle
     import uuid
 
@@ -146,9 +186,7 @@ def share_figures(experiments, board, runs, polar_situation, names) -> SharedFig
         runs = runs[runs["replication"] == 0]
     arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, runs, polar_situation),
                              protocol=pickle.HIGHEST_PROTOCOL)
-    token = uuid.uuid4().hex
-    names = list(names)
-    return SharedFigures(names, [pool.submit(_figure_png, token, arguments, name) for name in names])
+    return SharedFigures(pool, uuid.uuid4().hex, arguments, names, after)
 
 
 class PendingImages(Mapping):
@@ -187,6 +225,10 @@ class PendingImages(Mapping):
 
     def __len__(self) -> int:
         return len(self._futures)
+
+    def futures(self) -> list[Future]:
+        """The images' futures (to wait for them all without reading one)."""
+        return list(self._futures.values())
 
     def done(self) -> bool:
         """Whether every image is drawn (reading one would not wait)."""

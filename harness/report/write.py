@@ -103,23 +103,20 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     report = suite.report
     board = build_leaderboard(suite.name, experiments, dataset, n_boot=report.bootstrap, seed=report.seed)
     draw_figures, polar = figures and report.figures, _polar_situation(suite)
-    # once the render process has drawn the pictures (a suite of several replications submits them
-    # after the first), the figures are shared with it: it draws them from the first on while this
-    # process writes the tables, then this process draws, from the last back, those it has not
-    # started (the same PNGs, byte for byte). While it still draws pictures, figures queued behind
-    # them would only wait there (and its first one pays for importing matplotlib and pandas):
-    # this process draws them all, as it would without a render process
+    # with a render process, the figures are shared with it: it is handed them one at a time from
+    # the first on once its pictures are done (queued behind them they would only wait), while
+    # this process writes the tables and then draws, from the last back, those it has not taken
+    # (the same PNGs, byte for byte; harness/offload.py)
     shared = None
     if draw_figures:
         from harness.report.figures import figure_names, render_figures  # matplotlib: only to draw
 
-        if not isinstance(extra_images, PendingImages) or extra_images.done():
-            # the child starts about a second before this process is done with the tables, and pays
-            # ~0.8 s for its imports, so it gets the largest figures first: the paired win rates (a
-            # label per method pair; 1.4-1.6 s for fig9_main's 18 rows, against ~0.2 s for a paper figure)
-            order = figure_names(experiments)
-            shared = share_figures(experiments, board, runs, polar,
-                                   sorted(order, key=lambda name: not name.startswith("paired_")))
+        # the render process pays ~0.8 s for its imports at its first figure, so it gets the
+        # largest first: the paired win rates (a label per method pair; 1.4-1.6 s for fig9_main's
+        # 18 rows, against ~0.2 s for a paper figure)
+        order = figure_names(experiments)
+        shared = share_figures(experiments, board, runs, polar, sorted(order, key=lambda n: not n.startswith("paired_")),
+                               after=extra_images.futures() if isinstance(extra_images, PendingImages) else ())
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
     _atomic_write(out / "leaderboard.csv", _csv(leaderboard_frame(board)))

@@ -69,10 +69,12 @@ def _report_figures(run) -> list[str]:
     return re.findall(r"<figure id='([^']+)'>", (run / "report.html").read_text("utf-8"))
 
 
-def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkeypatch, keep_busy: bool):
+def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkeypatch, keep_busy: bool,
+                              picture: Future | None = None, on_share=None):
     """The figure files of write_outputs drawn by the driver alone, and shared with a render
-    process that is idle or (``keep_busy``) busy, as with pictures still being drawn, until the
-    driver has taken every figure it can; with the share itself and the figures drawn there."""
+    process that is idle or (``keep_busy``) busy with another task until the driver has taken
+    every figure but the one handed to it; ``picture``: the report's picture, still being drawn.
+    Returns both sets of files and the share (names, drawn_there, drawn_here)."""
     import threading
     import time
 
@@ -87,24 +89,27 @@ def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkey
     real_share = write.share_figures
 
     def release_when_the_driver_has_its_share(shared):
-        # the two figures queued behind the busy task are the child's; the driver takes the rest
+        # the first figure is in the child's queue behind the busy task; the driver takes the rest
         deadline = time.monotonic() + 60
-        while len(shared.drawn_here) < len(shared.names) - 2 and time.monotonic() < deadline:
+        while len(shared.drawn_here) < len(shared.names) - 1 and time.monotonic() < deadline:
             time.sleep(0.01)
         flag.touch()
 
-    def share(*args):
-        shared = real_share(*args)
+    def share(*args, **kwargs):
+        shared = real_share(*args, **kwargs)
         shares.append(shared)
         if keep_busy:
             threading.Thread(target=release_when_the_driver_has_its_share, args=(shared,), daemon=True).start()
+        if on_share is not None:
+            on_share(shared)
         return shared
 
     monkeypatch.setattr(write, "share_figures", share)
-    done: Future = Future()
-    done.set_result(PNG)
+    if picture is None:
+        picture = Future()
+        picture.set_result(PNG)
     pictures = PendingImages()
-    pictures.add("fig7_main.png", done)
+    pictures.add("fig7_main.png", picture)
     with render_process():
         _POOL.get().submit(time.sleep, 0.0).result()  # the child started (its imports are not the test's)
         busy = _POOL.get().submit(wait_for_file, str(flag)) if keep_busy else None
@@ -117,35 +122,70 @@ def _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkey
     assert _report_figures(tmp_path / "split") == _report_figures(tmp_path / "alone") + ["fig7_main.png"]
     assert len(shares) == 1 and shares[0] is not None
     shared = shares[0]
-    there = [n for n, f in zip(shared.names, shared.futures) if not f.cancelled()]
-    return alone, split, shared, there
+    assert sorted(shared.drawn_there + shared.drawn_here) == sorted(shared.names)  # each once
+    return alone, split, shared
 
 
 def test_a_busy_render_process_leaves_the_figures_to_the_driver(tmp_path, tables, main_experiment, dataset,
                                                                 monkeypatch):
-    """While the render process still draws (pictures), the driver draws, from the last one back,
-    every figure the child has not taken (only the two its pool queues behind the current task):
-    the same files, byte for byte, as when the driver draws them all."""
-    alone, split, shared, there = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
-                                                            monkeypatch, keep_busy=True)
+    """While the render process is busy, the driver draws, from the last one back, every figure
+    but the one handed to it: the same files, byte for byte, as when the driver draws them all."""
+    alone, split, shared = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
+                                                     monkeypatch, keep_busy=True)
     assert split == alone and len(alone) >= 4
-    assert there == shared.names[:2]
-    assert shared.drawn_here == list(reversed(shared.names[2:]))
+    assert shared.drawn_there == shared.names[:1]
+    assert shared.drawn_here == list(reversed(shared.names[1:]))
 
 
 def test_an_idle_render_process_draws_the_first_figures_while_the_driver_writes_the_tables(
         tmp_path, tables, main_experiment, dataset, monkeypatch):
     """With the pictures drawn already (a suite of several replications submits them early), the
-    render process takes the figures from the first one on while the driver writes the tables,
-    and the driver draws from the last one back what is left: every figure once, in one of the
-    two processes, and the same files, byte for byte, as when the driver draws them all."""
-    alone, split, shared, there = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
-                                                            monkeypatch, keep_busy=False)
+    render process is handed the figures from the first one on while the driver writes the
+    tables, and the driver draws from the last one back what is left: every figure once, in one
+    of the two processes, and the same files, byte for byte, as when the driver draws them all."""
+    alone, split, shared = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset,
+                                                     monkeypatch, keep_busy=False)
     assert split == alone
     assert shared.names[0] == "paired_main.png"  # the largest figure goes to the child first
+    there = shared.drawn_there
     assert there and there == shared.names[:len(there)]  # the child's share is a prefix of the list
-    assert sorted(there + shared.drawn_here) == sorted(shared.names)
-    assert not set(there) & set(shared.drawn_here)
+    assert shared.drawn_here == list(reversed(shared.names[len(there):]))
+
+
+def test_no_figure_is_handed_to_the_render_process_before_its_pictures_are_done(
+        tmp_path, tables, main_experiment, dataset, monkeypatch):
+    """A figure queued behind pictures still being drawn would only wait there: the driver draws
+    what it can meanwhile, and the render process gets figures only once the pictures are done."""
+    import threading
+    import time
+
+    from harness.offload import SharedFigures
+
+    picture: Future = Future()
+    handed, real_feed = [], SharedFigures._feed
+
+    def feed(self):
+        pool_submit = self._pool.submit
+
+        def submit(*args):
+            handed.append(picture.done())
+            return pool_submit(*args)
+
+        self._pool = type("Pool", (), {"submit": staticmethod(submit)})()
+        real_feed(self)
+
+    monkeypatch.setattr(SharedFigures, "_feed", feed)
+
+    def finish_the_picture_late():
+        time.sleep(1.0)
+        picture.set_result(PNG)
+
+    alone, split, shared = _figures_alone_and_shared(
+        tmp_path, tables, main_experiment, dataset, monkeypatch, keep_busy=False, picture=picture,
+        on_share=lambda shared: threading.Thread(target=finish_the_picture_late, daemon=True).start())
+    assert split == alone
+    assert all(handed) and len(handed) == len(shared.drawn_there)
+    assert len(shared.drawn_here) >= 2  # the driver did not wait for the picture to draw
 
 
 def test_render_figures_draws_in_the_order_of_figure_names(tables, main_experiment, dataset):
@@ -159,22 +199,24 @@ def test_render_figures_draws_in_the_order_of_figure_names(tables, main_experime
     assert len(drawn) >= 3 and list(drawn) == [n for n in names if n in drawn]
 
 
-def test_while_the_pictures_are_drawn_the_driver_draws_every_figure(tmp_path, tables, main_experiment, dataset,
-                                                                  monkeypatch):
-    """Figures queued behind pictures still being drawn would wait there: none is shared then."""
-    import harness.report.write as write
-    from harness.offload import render_process
+def test_a_figure_the_render_process_fails_on_is_drawn_by_the_driver(tmp_path, tables, main_experiment, dataset,
+                                                                     monkeypatch):
+    """A render process that dies (here: every task fails) costs the figures nothing."""
+    from harness.offload import SharedFigures
 
-    suite, path = make_suite(tmp_path)
-    shares = []
-    monkeypatch.setattr(write, "share_figures", lambda *args: shares.append(args))
-    drawing: Future = Future()
-    pictures = PendingImages()
-    pictures.add("fig7_main.png", drawing)
-    threading.Timer(2.0, drawing.set_result, (PNG,)).start()  # done only after the check
-    with render_process():
-        write_outputs(tmp_path / "run", suite, path, [main_experiment], runs_table(*tables.values()), None, dataset,
-                      extra_images=pictures)
-    assert shares == []
-    figures = {p.name for p in (tmp_path / "run" / "figures").iterdir()}
-    assert {"fig7_main.png", "paired_main.png", "validation_main.png"} <= figures
+    real_feed = SharedFigures._feed
+
+    def feed(self):
+        def submit(*args):
+            failed: Future = Future()
+            failed.set_exception(RuntimeError("the render process died"))
+            return failed
+
+        self._pool = type("Pool", (), {"submit": staticmethod(submit)})()
+        real_feed(self)
+
+    monkeypatch.setattr(SharedFigures, "_feed", feed)
+    alone, split, shared = _figures_alone_and_shared(tmp_path, tables, main_experiment, dataset, monkeypatch,
+                                                     keep_busy=False)
+    assert split == alone
+    assert shared.drawn_there == [] and sorted(shared.drawn_here) == sorted(shared.names)
