@@ -127,6 +127,7 @@ class SharedFigures:
         self._pngs: dict[str, bytes | None] = {}
         self._lock = threading.Lock()
         self._after = list(after)
+        self._taken = threading.Event()  # collect() has taken every figure left: stop waiting
         self._feeder = threading.Thread(target=self._feed, name="harness-shared-figures", daemon=True)
         self._feeder.start()
 
@@ -147,7 +148,9 @@ class SharedFigures:
     def _feed(self) -> None:
         import concurrent.futures
 
-        concurrent.futures.wait(self._after)
+        pending = self._after
+        while pending and not self._taken.is_set():  # the pictures first, unless nothing is left
+            pending = list(concurrent.futures.wait(pending, timeout=0.05).not_done)
         while (name := self._take_front()) is not None:
             try:
                 png = self._pool.submit(_figure_png, self._token, self._arguments, name).result()
@@ -161,7 +164,8 @@ class SharedFigures:
         while (name := self._take_back()) is not None:
             self._pngs[name] = draw(name)
             self.drawn_here.append(name)
-        self._feeder.join()
+        self._taken.set()
+        self._feeder.join()  # the figure in flight, if any (not the pictures: the caller waits for those)
         for name in self.names:
             if name not in self._pngs:  # the render process failed on it
                 self._pngs[name] = draw(name)

@@ -220,3 +220,40 @@ def test_a_figure_the_render_process_fails_on_is_drawn_by_the_driver(tmp_path, t
                                                      keep_busy=False)
     assert split == alone
     assert shared.drawn_there == [] and sorted(shared.drawn_here) == sorted(shared.names)
+
+
+def test_the_figures_do_not_wait_for_a_picture_that_is_still_being_drawn(tmp_path, tables, main_experiment,
+                                                                         dataset, monkeypatch):
+    """With every figure drawn by the driver, collecting them does not wait for the pictures (the
+    caller waits for those itself, under their own name on the terminal)."""
+    import threading
+    import time
+
+    import harness.report.write as write
+    from harness.offload import SharedFigures
+
+    picture: Future = Future()
+    waited = []
+    real_collect = SharedFigures.collect
+
+    def collect(self, draw):
+        t0 = time.monotonic()
+        out = real_collect(self, draw)
+        waited.append((time.monotonic() - t0, picture.done()))
+        if not picture.done():
+            picture.set_result(PNG)  # drawn only now: a collect that waited for it would hang
+        return out
+
+    monkeypatch.setattr(SharedFigures, "collect", collect)
+    # the picture is done only after collect() returns; should collect wait for it, this ends the wait
+    threading.Timer(10.0, lambda: picture.done() or picture.set_result(PNG)).start()
+    suite, path = make_suite(tmp_path)
+    pictures = PendingImages()
+    pictures.add("fig7_main.png", picture)
+    from harness.offload import render_process
+
+    with render_process():
+        write.write_outputs(tmp_path / "run", suite, path, [main_experiment], runs_table(*tables.values()), None,
+                            dataset, extra_images=pictures)
+    [(seconds, picture_done)] = waited
+    assert not picture_done and seconds < 10
