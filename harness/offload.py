@@ -97,13 +97,12 @@ def _figure_png(token: str, arguments: bytes, name: str) -> bytes | None:
     data does not exist), the arguments unpickled once per :func:`share_figures` call."""
     import pickle
 
-    from harness.report.figures import render_figures
+    from harness.report.figures import render_figure
 
     global _FIGURE_ARGUMENTS
     if _FIGURE_ARGUMENTS is None or _FIGURE_ARGUMENTS[0] != token:
         _FIGURE_ARGUMENTS = (token, pickle.loads(arguments))
-    experiments, board, runs, polar_situation = _FIGURE_ARGUMENTS[1]
-    return render_figures(experiments, board, runs, polar_situation, only=(name,)).get(name)
+    return render_figure(name, *_FIGURE_ARGUMENTS[1])
 
 
 class SharedFigures:
@@ -177,18 +176,18 @@ def share_figures(experiments, board, runs, polar_situation, names, after=()) ->
     """The figures ``names`` of :func:`harness.report.figures.render_figures`, shared between the
     child process of the enclosing :func:`render_process`, once the futures ``after`` are done,
     and the caller (:class:`SharedFigures`), or ``None`` without one: then the caller draws them
-    all. The arguments are pickled here and now, once (the caller may change ``board`` later);
-    only ``board["experiments"]`` is read, and only replication 0 of ``runs``, as render_figures
-    itself keeps."""
+    all. The arguments are pickled here and now, once (the caller may change ``board`` later):
+    only what the figures read, ``board["experiments"]`` and :func:`~harness.report.figures.
+    figure_runs`."""
     import pickle
     import uuid
+
+    from harness.report.figures import figure_runs  # matplotlib: imported by the caller already
 
     pool = _POOL.get()
     if pool is None:
         return None
-    if runs is not None and "replication" in runs.columns:
-        runs = runs[runs["replication"] == 0]
-    arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, runs, polar_situation),
+    arguments = pickle.dumps((experiments, {"experiments": board["experiments"]}, figure_runs(runs), polar_situation),
                              protocol=pickle.HIGHEST_PROTOCOL)
     return SharedFigures(pool, uuid.uuid4().hex, arguments, names, after)
 

@@ -389,13 +389,25 @@ def figure_names(experiments: Sequence[ExperimentResult]) -> list[str]:
     return [*PAPER_FIGURES, *(f"{kind}_{e.name}.png" for e in experiments for kind in ("paired", "validation"))]
 
 
+def figure_runs(runs: pd.DataFrame | None) -> pd.DataFrame | None:
+    """The runs the figures read: replication 0's (situation ids repeat across replications)."""
+    if runs is not None and "replication" in runs.columns:
+        return runs[runs["replication"] == 0]
+    return runs
+
+
+def render_figure(name: str, experiments: Sequence[ExperimentResult], board: Mapping[str, Any],
+                  runs: pd.DataFrame | None, polar_situation: str | None) -> bytes | None:
+    """The figure ``name`` of :func:`render_figures`, ``None`` when its data does not exist."""
+    return render_figures(experiments, board, runs, polar_situation, only=(name,)).get(name)
+
+
 def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, Any],
                    runs: pd.DataFrame | None, polar_situation: str | None,
-                   only: Sequence[str] | None = None, skip: Sequence[str] = ()) -> dict[str, bytes]:
+                   only: Sequence[str] | None = None) -> dict[str, bytes]:
     """Every figure whose data exists, as ``{file name: PNG bytes}`` (those named in ``only``, if
-    given, and not in ``skip``)."""
-    if runs is not None and "replication" in runs.columns:  # situation ids repeat across replications
-        runs = runs[runs["replication"] == 0]
+    given)."""
+    runs = figure_runs(runs)
     rows = {e["name"]: e["rows"] for e in board["experiments"]}
     main = [(e.name, rows[e.name]) for e in experiments if e.similarity is None]
     similar = [(float(e.similarity), e.name, rows[e.name]) for e in experiments if e.similarity is not None]
@@ -412,7 +424,7 @@ def render_figures(experiments: Sequence[ExperimentResult], board: Mapping[str, 
         drawers[f"validation_{e.name}.png"] = lambda e=e: validation_searches(e)
     out = {}
     for name, draw in drawers.items():
-        if (only is None or name in only) and name not in skip:
+        if only is None or name in only:
             fig = draw()
             if fig is not None:
                 out[name] = png_bytes(fig)

@@ -109,13 +109,15 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
     # (the same PNGs, byte for byte; harness/offload.py)
     shared = None
     if draw_figures:
-        from harness.report.figures import figure_names, render_figures  # matplotlib: only to draw
+        # matplotlib: imported only to draw
+        from harness.report.figures import figure_names, render_figure, render_figures
 
         # the render process pays ~0.8 s for its imports at its first figure, so it gets the
         # largest first: the paired win rates (a label per method pair; 1.4-1.6 s for fig9_main's
         # 18 rows, against ~0.2 s for a paper figure)
         order = figure_names(experiments)
-        shared = share_figures(experiments, board, runs, polar, sorted(order, key=lambda n: not n.startswith("paired_")),
+        largest_first = sorted(order, key=lambda name: not name.startswith("paired_"))
+        shared = share_figures(experiments, board, runs, polar, largest_first,
                                after=extra_images.futures() if isinstance(extra_images, PendingImages) else ())
     _atomic_write(out / "leaderboard.json", json.dumps(board, indent=2) + "\n")
     _atomic_write(out / "leaderboard.md", leaderboard_markdown(board))
@@ -140,7 +142,7 @@ def write_outputs(out_dir: Path, suite, suite_path: str, experiments: list[Exper
         if shared is None:
             images.update(render_figures(experiments, board, runs, polar))
         else:
-            drawn = shared.collect(lambda name: render_figures(experiments, board, runs, polar, only=(name,)).get(name))
+            drawn = shared.collect(lambda name: render_figure(name, experiments, board, runs, polar))
             images.update((name, drawn[name]) for name in order if name in drawn)  # render_figures' own order
     if extra_images:
         advance(0, "pictures")

@@ -36,6 +36,10 @@ def _flat_parameters(tensors):
     return (*views, flat)
 
 
+# where torch._disable_dynamo caches the disabled version of a function (torch/_compile.py)
+_DYNAMO_DISABLE = "__dynamo_disable"
+
+
 @contextlib.contextmanager
 def _dynamo_left_unimported():
     """Build a torch optimizer without importing ``torch._dynamo`` (~1 s and ~100 MB per process).
@@ -60,10 +64,6 @@ def _dynamo_left_unimported():
     finally:
         if seeded and getattr(plain, _DYNAMO_DISABLE, None) is plain:
             delattr(plain, _DYNAMO_DISABLE)
-
-
-# where torch._disable_dynamo caches the disabled version of a function (torch/_compile.py)
-_DYNAMO_DISABLE = "__dynamo_disable"
 
 
 def _set_deterministic(mode: bool, warn_only: bool) -> None:
