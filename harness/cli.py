@@ -229,6 +229,9 @@ def main():  # console script entry point
     ``os._exit`` and the command's exit code, as the worker processes do (docs/design.md §7).
     A thread still running, or an exit code that is not a number, gets the normal exit instead.
     """
+    from harness.allocator import keep_freed_memory
+
+    keep_freed_memory()  # the command's own process, as its workers (harness/allocator.py)
     try:
         cli(prog_name="harness")
         code = 0

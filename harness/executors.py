@@ -47,6 +47,8 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from harness.allocator import keep_freed_memory
+
 if TYPE_CHECKING:
     from typing_extensions import Self
 
@@ -297,6 +299,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
     if parent_death_signal:
         _set_parent_death_signal()
     single_thread_environment()
+    keep_freed_memory()  # before the imports and runs that allocate (harness/allocator.py)
     conn.send_bytes(pickle.dumps(("ready", os.getpid())))
     warmed: set = set()
     signalled: set = set()  # (fn, warm-up) pairs this worker said "started" for
@@ -695,6 +698,7 @@ def _dask_task(fn, hook, item, timeout_s: float | None):
     global _DASK_WORKER_READY
     if not _DASK_WORKER_READY:
         single_thread_environment()
+        keep_freed_memory()
         _DASK_WORKER_READY = True
     warm_once(hook, item, _DASK_WARMED)
     if timeout_s is None or not math.isfinite(timeout_s):

@@ -33,7 +33,9 @@ def render_process() -> Iterator[None]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    from harness.allocator import keep_freed_memory
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"), initializer=keep_freed_memory) as pool:
         token = _POOL.set(pool)
         try:
             yield

@@ -65,11 +65,13 @@ def _compile(optimizer_name: str, origin: str, robot_name: str, parts: list, par
     """In a background process: the optimizer's warm-up (these ``parts`` of it), as a worker would
     run it; then, for a numba-only warm-up, its record at ``record`` (harness/warmup_record.py)."""
     from harness.api import optimizer_warm_up
+    from harness.allocator import keep_freed_memory
     from harness.executors import _set_parent_death_signal, single_thread_environment
 
     if parent_death_signal:  # a killed driver leaves no compiling orphan behind, as with the workers
         _set_parent_death_signal()
     single_thread_environment()  # the same thread limits (and so the same compiled code paths) as a worker
+    keep_freed_memory()
     factory = _factory(optimizer_name, origin)
     hook = optimizer_warm_up(factory)
     if hook is None:
