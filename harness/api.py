@@ -119,15 +119,22 @@ class Estimator:
     ``harness validate`` — which never calls these methods — took 3 s (issue 19 item 2). The methods
     are not rewritten here: each runs scikit-learn's own on a view of the object (:func:`_as_sklearn`),
     so parameters, nested ``component__param`` names, ``clone`` and the repr are exactly scikit-learn's.
-    One read is done here without scikit-learn: the driver's key of every run on its optimizer's
-    parameters (:func:`optimizer_params`), by BaseEstimator's own rule and held to it by the tests.
+    One read is done here without scikit-learn: ``get_params(deep=False)`` (the driver's key of every
+    run on its optimizer's parameters, :func:`optimizer_params`, and of every fit it may share), by
+    BaseEstimator's own rule and held to it by the tests.
     Not carried over: ``isinstance(obj, BaseEstimator)`` is false, BaseEstimator's other members (HTML
     repr, tags, metadata routing) are absent, and a subclass's own ``get_params`` override is not what
     ``set_params`` and the repr call; the harness uses none of these.
     """
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The ``__init__`` keyword parameters and their values (BaseEstimator.get_params)."""
+        """The ``__init__`` keyword parameters and their values (BaseEstimator.get_params).
+
+        ``deep=False`` is read by BaseEstimator's rule without importing scikit-learn
+        (:func:`_init_params`): the driver asks it of every grid point's learner to find the fits
+        two methods share, while the workers wait for their first task."""
+        if not deep:
+            return _init_params(self)
         return _as_sklearn(self).get_params(deep=deep)
 
     def set_params(self, **params: Any) -> Estimator:
@@ -503,8 +510,9 @@ def optimizer_params(optimizer: Any, given: Mapping[str, Any]) -> dict[str, Any]
 
 def _init_params(obj: Estimator) -> dict[str, Any]:
     """``obj.get_params(deep=False)`` without importing scikit-learn: the driver keys every run on
-    its optimizer's parameters before the experience starts, and importing scikit-learn for that
-    (~0.7 s, ``scipy.stats`` included) held up the workers, which import it for the fits anyway.
+    its optimizer's parameters before the experience starts, and every grid point's fit before the
+    methods stage starts; importing scikit-learn for that (~0.7 s, ``scipy.stats`` included) held
+    up the workers, which import it for the fits anyway.
     BaseEstimator's own rule (``_get_param_names``): the ``__init__`` parameters but ``self`` and
     ``**kwargs``, sorted, each read back as the attribute of that name; a ``*args`` is refused.
     ``tests/core/test_estimator_api.py`` holds it to scikit-learn's for every built-in plugin."""

@@ -206,7 +206,7 @@ class CostRegressor(GoalLearner):
         the vanilla variant: clipping the costs at the largest one changes none (the same targets,
         bit for bit), so the two fits are one model; ``threshold_`` alone differs, and no score
         reads it."""
-        params = self.get_params()
+        params = self.get_params(deep=False)  # scikit-learn left unimported in the driver (harness.api)
         if self.variant == "data_efficient" and self._truncate_quantile() == 1.0:
             params.update(variant="vanilla", truncate_quantile=None)
         return (type(self).__module__, type(self).__qualname__, tuple(sorted((k, repr(v)) for k, v in params.items())))

@@ -163,3 +163,27 @@ def test_a_run_keys_its_specs_without_importing_scikit_learn():
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300, check=True)
     assert out.stdout.split() == ["50", "False"]
+
+
+def test_the_fits_a_methods_stage_shares_are_found_without_importing_scikit_learn():
+    """The driver asks every grid point's learner for its fit signature before the first fit goes
+    out (harness.methods_stage._share_fits): that read must not cost the waiting workers an import."""
+    from tests.helpers import REPO
+
+    code = textwrap.dedent("""
+        import itertools, sys
+        from harness.api import learner_fit_signature, learner_variants
+        from harness.plugins import get_plugin_manager
+        pm = get_plugin_manager(lazy=True)
+        signatures = set()
+        for name in ("svm", "ioc", "linear_regression", "gaussian_process", "neural_net", "ranking"):
+            factory = pm.get("learners", name).factory
+            for variant in learner_variants(factory):
+                grid = factory.hyperparameter_grid(variant)
+                for values in itertools.product(*grid.values()):
+                    signatures.add(learner_fit_signature(factory(variant=variant, **dict(zip(grid, values)))))
+        print(len(signatures), "sklearn" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=300, check=True)
+    count, imported = out.stdout.split()
+    assert int(count) > 20 and imported == "False"
