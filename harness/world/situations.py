@@ -112,8 +112,16 @@ class Situation:
         return json.dumps(_canonical(d), sort_keys=True, separators=(",", ":"))
 
     def key(self) -> str:
-        """SHA-256 (hex) of :meth:`canonical_json`."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+        """SHA-256 (hex) of :meth:`canonical_json`.
+
+        Kept on the instance after the first call (the fields are frozen, so the key cannot go
+        stale): every run spec of the situation's goals asks for it, and the JSON and hash cost
+        ~0.1 ms each time, ~0.9 s of the driver's CPU in fig9_main."""
+        cached = self.__dict__.get("_key")
+        if cached is None:
+            cached = hashlib.sha256(self.canonical_json().encode()).hexdigest()
+            object.__setattr__(self, "_key", cached)  # not a field: eq, hash and repr never see it
+        return cached
 
     def descriptor(self) -> np.ndarray:
         """Fixed-length situation vector for nearest-neighbour methods:
