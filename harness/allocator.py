@@ -16,10 +16,12 @@ ninth round). It changes where arrays live, not what is computed with them: fig9
 leaderboard, choices and runs are identical bit for bit with and without it. The price is that a
 process keeps its peak heap until it ends (fig9_main's peak RSS 644-646 against 610-613 MB).
 
-Only the harness's own processes call it (the ``harness`` command, its workers, its compile and
-render processes): a program that imports :mod:`harness` as a library keeps its allocator as it
-was. ``HARNESS_KEEP_FREED_MEMORY=0`` in the environment leaves glibc's defaults everywhere.
-Elsewhere than glibc (macOS, musl) it does nothing.
+Only the harness's own processes call it (the ``harness`` command, its workers, its compile
+processes): a program that imports :mod:`harness` as a library keeps its allocator as it was. The
+render process (:mod:`harness.offload`) does not either: pybullet's renderer gains nothing from it,
+and the quickstart's picture process then peaked at 832 MB against 763 MB.
+``HARNESS_KEEP_FREED_MEMORY=0`` in the environment leaves glibc's defaults everywhere. Elsewhere
+than glibc (macOS, musl) it does nothing.
 """
 
 from __future__ import annotations

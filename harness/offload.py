@@ -33,9 +33,7 @@ def render_process() -> Iterator[None]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from harness.allocator import keep_freed_memory
-
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"), initializer=keep_freed_memory) as pool:
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
         token = _POOL.set(pool)
         try:
             yield
