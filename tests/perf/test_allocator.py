@@ -48,19 +48,29 @@ def _fresh(before: str, env_extra: dict | None = None) -> int:
     return int(got.stdout.split()[-1])
 
 
+def _default_faults() -> int:
+    """The second round's faults in a fresh interpreter with glibc's defaults: the yardstick (with
+    4 KiB pages ~2,000 here; far fewer where transparent huge pages back every large block)."""
+    faults = _fresh("")
+    assert faults >= 20, "the second round should fault its freed blocks in again"
+    return faults
+
+
 def test_kept_memory_is_reused_and_the_defaults_are_not():
-    # glibc's defaults hand the freed matrices back, and the second round faults them in again
-    assert _fresh("") > 1000
-    assert _fresh("import harness, harness.executors") > 1000  # importing harness changes nothing
-    assert _fresh("from harness.allocator import keep_freed_memory; assert keep_freed_memory()") < 200
+    default = _default_faults()
+    # importing harness changes nothing: glibc's defaults hand the freed matrices back
+    assert _fresh("import harness, harness.executors") * 10 > default
+    kept = _fresh("from harness.allocator import keep_freed_memory; assert keep_freed_memory()")
+    assert kept * 10 < default
     switched_off = "from harness.allocator import keep_freed_memory; assert not keep_freed_memory()"
-    assert _fresh(switched_off, {"HARNESS_KEEP_FREED_MEMORY": "0"}) > 1000
+    assert _fresh(switched_off, {"HARNESS_KEEP_FREED_MEMORY": "0"}) * 10 > default
 
 
 def test_a_worker_process_keeps_freed_memory():
+    default = _default_faults()
     with make_executor("process", workers=1) as ex:
         [(_, faults)] = list(ex.run(second_round_faults, [None]))
-    assert isinstance(faults, int) and faults < 200
+    assert isinstance(faults, int) and faults * 10 < default
 
 
 def test_the_harness_command_keeps_freed_memory():
@@ -76,4 +86,4 @@ def test_the_harness_command_keeps_freed_memory():
         harness.cli.cli = measured
         main()
     """
-    assert _fresh(before) < 200
+    assert _fresh(before) * 10 < _default_faults()
