@@ -14,12 +14,14 @@ freed block stays in the process and the next one of its size reuses it: 0.5 mil
 5.4-5.6 s of system time against 9.3-9.4 s, the methods stage 10 % faster (docs/performance.md,
 ninth round). It changes where arrays live, not what is computed with them: fig9_main's
 leaderboard, choices and runs are identical bit for bit with and without it. The price is that a
-process keeps its peak heap until it ends (fig9_main's peak RSS 644-646 against 610-613 MB).
+process keeps its peak heap until it ends; the driver's and the workers' peaks stay below the
+render process's, so fig9_main's peak RSS is 610-617 MB with it as without.
 
-Only the harness's own processes call it (the ``harness`` command, its workers, its compile
-processes): a program that imports :mod:`harness` as a library keeps its allocator as it was. The
-render process (:mod:`harness.offload`) does not either: pybullet's renderer gains nothing from it,
-and the quickstart's picture process then peaked at 832 MB against 763 MB.
+Only the harness's own processes call it (the ``harness`` command, its process-pool workers, its
+compile processes): a program that imports :mod:`harness` as a library keeps its allocator as it
+was, and so does a dask worker, which is the cluster's process, not the harness's. The render
+process (:mod:`harness.offload`) does not either: pybullet's renderer gains nothing from it, and
+the quickstart's picture process then peaked at 832 MB against 763 MB.
 ``HARNESS_KEEP_FREED_MEMORY=0`` in the environment leaves glibc's defaults everywhere. Elsewhere
 than glibc (macOS, musl) it does nothing.
 """

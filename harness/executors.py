@@ -698,7 +698,6 @@ def _dask_task(fn, hook, item, timeout_s: float | None):
     global _DASK_WORKER_READY
     if not _DASK_WORKER_READY:
         single_thread_environment()
-        keep_freed_memory()
         _DASK_WORKER_READY = True
     warm_once(hook, item, _DASK_WARMED)
     if timeout_s is None or not math.isfinite(timeout_s):
