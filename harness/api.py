@@ -501,9 +501,7 @@ def optimizer_params(optimizer: Any, given: Mapping[str, Any]) -> dict[str, Any]
     if not callable(get_params):
         return dict(given)
     try:
-        if getattr(type(optimizer), "get_params", None) is Estimator.get_params:
-            return _init_params(optimizer)
-        return dict(get_params(deep=False))
+        return dict(get_params(deep=False))  # Estimator's reads it without scikit-learn (_init_params)
     except Exception:  # noqa: BLE001 - a plugin without sklearn-style params keys on what it was given
         return dict(given)
 
