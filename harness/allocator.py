@@ -14,8 +14,8 @@ freed block stays in the process and the next one of its size reuses it: 0.5 mil
 5.4-5.6 s of system time against 9.3-9.4 s, the methods stage 10 % faster (docs/performance.md,
 ninth round). It changes where arrays live, not what is computed with them: fig9_main's
 leaderboard, choices and runs are identical bit for bit with and without it. The price is that a
-process keeps its peak heap until it ends; the driver's and the workers' peaks stay below the
-render process's, so fig9_main's peak RSS is 610-617 MB with it as without.
+process keeps its peak heap until it ends: fig9_main's peak RSS was 610-643 MB with it (6e4c075
+to e11b8c7) against 610-613 MB without (665a8b5).
 
 Only the harness's own processes call it (the ``harness`` command, its process-pool workers, its
 compile processes): a program that imports :mod:`harness` as a library keeps its allocator as it

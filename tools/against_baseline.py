@@ -43,7 +43,8 @@ def worktree(rev: str, where: Path) -> Path:
 
 
 def timed(cmd: list[str], tree: Path, cwd: Path) -> dict:
-    """Run ``cmd`` with ``tree`` first on the import path: wall s, CPU s, peak RSS MB, exit code."""
+    """Run ``cmd`` with ``tree`` first on the import path: wall s, CPU s and peak RSS MB (a
+    failing command ends the tool with its exit code and the tail of its stderr)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     env.pop("HARNESS_CACHE", None)
     with tempfile.TemporaryFile("w+") as err:  # a file, not a pipe: a chatty run never blocks on it

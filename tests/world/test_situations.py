@@ -66,7 +66,6 @@ def test_canonical_json_round_trip(situations):
     assert renamed.key() == situations[0].key()
 
 
-
 def test_a_kept_key_is_the_hash_of_the_geometry_and_only_of_it(situations):
     """Situation.key() is computed once per instance; what it keeps never goes stale or leaks."""
     import dataclasses
@@ -81,6 +80,7 @@ def test_a_kept_key_is_the_hash_of_the_geometry_and_only_of_it(situations):
     assert pickle.loads(pickle.dumps(s)).key() == want
     moved = dataclasses.replace(s, start=tuple(x + 0.01 for x in s.start))
     assert moved.key() == hashlib.sha256(moved.canonical_json().encode()).hexdigest() != want
+
 
 def test_descriptor_fixed_length(situations):
     lengths = {len(s.descriptor()) for s in situations}
