@@ -453,18 +453,51 @@ def _fit(learner: Any, train: GoalTable, what: str):
         raise
 
 
-def _predictions(learner: Any, test: GoalTable) -> pd.DataFrame | None:
+def _predictions(learner: Any, test: GoalTable | _TestRows) -> pd.DataFrame | None:
+    """The test rows' actual and predicted final cost (``MethodResult.predictions``), one
+    :func:`~harness.api.predict_cost` call per situation on its rows without outcomes."""
     if not predicts_cost(learner):
         return None
-    parts = []
-    for _, frame in _situations(test):
-        offered = GoalTable(frame, test.feature_columns, None, test.extras).without_outcomes()
-        predicted = predict_cost(learner, offered)
-        parts.append(pd.DataFrame({
-            "situation_id": frame["situation_id"].to_numpy(), "yaw_index": frame["yaw_index"].to_numpy(),
-            "cost": frame["cost"].to_numpy(dtype=float), "predicted_cost": predicted,
-        }))
-    return pd.concat(parts, ignore_index=True) if parts else None
+    rows = test if isinstance(test, _TestRows) else _TestRows(test)
+    parts = [(s.situation_ids, s.yaw_index, s.cost, predict_cost(learner, s.offered)) for s in rows.situations()]
+    if not parts:
+        return None
+    sids, yaws, costs, predicted = (np.concatenate(column) for column in zip(*parts))
+    return pd.DataFrame({"situation_id": sids, "yaw_index": yaws, "cost": costs, "predicted_cost": predicted})
+
+
+@dataclass(frozen=True)
+class _TestSituation:
+    offered: GoalTable        # the situation's rows without outcomes, indexed from 0
+    situation_ids: np.ndarray
+    yaw_index: np.ndarray
+    cost: np.ndarray
+
+
+@dataclass
+class _TestRows:
+    """The test split of an experiment, cut into situations once for every final fit's cost
+    predictions (:func:`_predictions`) instead of once per fit: grouping, re-indexing and hiding
+    the outcomes of fig9_main's 108 test situations cost ~65 ms, more than many a learner's
+    predictions. A process that unpickles it cuts its own copy once (``situations`` travels
+    uncut)."""
+
+    table: GoalTable
+    _situations: list[_TestSituation] | None = field(default=None, repr=False, compare=False)
+
+    def situations(self) -> list[_TestSituation]:
+        if self._situations is None:
+            table = self.table
+            self._situations = [
+                _TestSituation(GoalTable(frame, table.feature_columns, None, table.extras).without_outcomes(),
+                               frame["situation_id"].to_numpy(), frame["yaw_index"].to_numpy(),
+                               frame["cost"].to_numpy(dtype=float))
+                for _, frame in _situations(table)
+            ]
+        return self._situations
+
+    def __getstate__(self) -> dict:
+        return {"table": self.table, "_situations": None}
 
 
 @dataclass

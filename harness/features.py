@@ -40,6 +40,43 @@ _ZERO_MEAN = 1e-12
 _ZERO_STD = 1e-12
 
 
+class Standardisation(Mapping):
+    """``{column: (mean, std)}`` of the training split, read-only: what :func:`domain_adapt` keeps
+    in ``frame.attrs["standardisation"]``.
+
+    pandas deep-copies a frame's ``attrs`` into every frame and column taken from it, and the
+    learners take a column of their tables tens of thousands of times per methods stage: a plain
+    dict cost ~17 µs per column (three times the column itself; fig9_main: ~1 s of the driver's and
+    workers' time per replication). Nothing here can change, so a copy is the mapping itself.
+    """
+
+    __slots__ = ("_stats",)
+
+    def __init__(self, stats: Mapping[str, tuple[float, float]]):
+        self._stats = {str(c): (float(mu), float(sd)) for c, (mu, sd) in stats.items()}
+
+    def __getitem__(self, column: str) -> tuple[float, float]:
+        return self._stats[column]
+
+    def __iter__(self):
+        return iter(self._stats)
+
+    def __len__(self) -> int:
+        return len(self._stats)
+
+    def __repr__(self) -> str:
+        return f"Standardisation({self._stats!r})"
+
+    def __copy__(self) -> Standardisation:
+        return self
+
+    def __deepcopy__(self, memo) -> Standardisation:
+        return self
+
+    def __reduce__(self):
+        return (Standardisation, (self._stats,))
+
+
 # ---------------------------------------------------------------------------------------------
 # Straight lines
 # ---------------------------------------------------------------------------------------------
@@ -276,7 +313,7 @@ def domain_adapt(
     -------
     frame : DataFrame
         A new frame (the input is not modified); ``frame.attrs["standardisation"]`` holds
-        ``{column: (mean, std)}`` of the training split.
+        ``{column: (mean, std)}`` of the training split (a read-only :class:`Standardisation`).
     learner_columns : list of str
         ``columns`` followed by the appended situation-mean columns.
     """
@@ -354,5 +391,5 @@ def domain_adapt(
                 sd = 1.0
             out[c] = (x - mu) / sd
             stats[c] = (mu, sd)
-    out.attrs["standardisation"] = stats
+    out.attrs["standardisation"] = Standardisation(stats)
     return out, learner_columns

@@ -71,6 +71,7 @@ from harness.evaluation import (
     _prepare_validation,
     _result_row,
     _situations,
+    _TestRows,
     as_method_run,
     goal_count_curve,
     loss_over_min_pct,
@@ -232,7 +233,7 @@ class FitTask:
     offered: Offered | Parcel      # validation (wave 1) or test (final) situations, in scoring order
     seed: int
     low_cost: _LowCostRows | Parcel | None = None     # validation of a ``low_cost_fit_error`` learner
-    test: GoalTable | Parcel | None = None            # final: cost predictions and the goal-count curve
+    test: _TestRows | Parcel | None = None            # final: cost predictions and the goal-count curve
     goal_counts: tuple[int, ...] = ()
 
     @property
@@ -284,7 +285,7 @@ def run_fit_task(task: FitTask) -> FitOutcome:
         if test is not None:
             out.predictions = _predictions(learner, test)
             if task.goal_counts:
-                out.goal_count_curve = goal_count_curve(learner, task.method, task.variant, test,
+                out.goal_count_curve = goal_count_curve(learner, task.method, task.variant, test.table,
                                                         task.goal_counts, task.seed)
                 out.chooses_trajectories = out.goal_count_curve is None
         return out
@@ -518,7 +519,8 @@ def _run_waves(plan: list[_Method], wrap: Any, train: GoalTable, validation: Goa
     offered_validation = (wrap(Offered.of([(s.situation_id, s.frame) for s in prepared], validation))
                           if prepared else None)
     offered_test = wrap(_test_offered(scoring, test))
-    train_parcel, test_parcel = wrap(train), wrap(test)
+    # the test split travels cut into situations once per process, not once per final fit
+    train_parcel, test_parcel = wrap(train), wrap(_TestRows(test))
     low_cost = None
 
     def final_task(m: _Method) -> FitTask:

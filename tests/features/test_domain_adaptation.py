@@ -137,3 +137,22 @@ def test_adapting_twice_is_refused():
     out, _ = domain_adapt(_table(), COLUMNS, "train")
     with pytest.raises(BadInputError, match="already adapted"):
         domain_adapt(out, COLUMNS, "train")
+
+
+def test_standardisation_travels_with_columns_uncopied():
+    """The statistics are read-only and shared, not deep-copied, by every frame and column taken
+    from the adapted table (pandas copies ``attrs`` on each; a dict cost ~17 µs per column)."""
+    import copy
+    import pickle
+
+    out, learner = domain_adapt(_table(), COLUMNS, "train")
+    stats = out.attrs["standardisation"]
+    assert set(stats) == set(learner)
+    assert out[learner[0]].attrs["standardisation"] is stats
+    assert out[out.split == "test"].attrs["standardisation"] is stats
+    assert copy.deepcopy(stats) is stats
+    with pytest.raises(TypeError):
+        stats[learner[0]] = (0.0, 1.0)
+    again = pickle.loads(pickle.dumps(out))
+    assert again.attrs["standardisation"] == stats
+    assert dict(again.attrs["standardisation"]) == dict(stats)
