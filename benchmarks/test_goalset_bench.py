@@ -9,9 +9,9 @@ item 3; the situations_and_goal_sets stage of ``harness run scenarios/fig9_main.
   of three each, so the ratio holds under a varying load (the two benchmarks above run minutes apart);
 - ``test_ik_interleaved``: every IK solve of these goal sets replayed through the reference's plain
   loop and :func:`harness.world.ik.solve_ik` in turn, nine rounds, CPU time per iteration (best round);
-- ``test_same_goal_sets``: the fast path's goal sets are the reference's on these situations, the
-  configurations bit for bit (``tests.world.test_ik_bits.same_bits``), and every IK solve's q bits
-  and iteration count too.
+- ``test_same_goal_sets``: the fast path's goal sets are the reference's on these situations (the
+  same kept yaws and reasons, the configurations to 1e-9: ``tests.world.ik_agreement``), and every
+  IK solve has the reference's verdict and iteration count.
 
 The summary prints the medians and the ratios. Run with ``python -m pytest
 benchmarks/test_goalset_bench.py -q -p no:cacheprovider``.
@@ -33,7 +33,7 @@ from harness.world.robot import load_robot
 from harness.world.situations import sample_situation
 from harness.worlds import _ik_seed
 from tests.world import goalset_reference as reference
-from tests.world.test_ik_bits import same_bits
+from tests.world.ik_agreement import goal_set_problems, solve_problems
 
 RESULTS: dict[str, float] = {}
 PER_SPLIT = 6
@@ -133,14 +133,11 @@ def test_ik_interleaved(ik_calls):
 def test_same_goal_sets(world, ik_calls):
     _, _, calls = world
     for args, kw in calls:
-        a, b = build_goal_set(*args, **kw), reference.build_goal_set(*args, **kw)
-        assert a.dropped == b.dropped
-        assert [g.yaw_index for g in a.goals] == [g.yaw_index for g in b.goals]
-        assert all(same_bits(g.q, h.q) for g, h in zip(a.goals, b.goals))
-        assert np.array_equal(a.free, b.free)
+        problems = goal_set_problems(build_goal_set(*args, **kw), reference.build_goal_set(*args, **kw))
+        assert not problems, problems
     for args, kw, res in ik_calls:
-        ref = reference.solve_ik(*args, **kw)
-        assert (res.success, res.iterations) == (ref.success, ref.iterations) and same_bits(res.q, ref.q)
+        problems = solve_problems(res, reference.solve_ik(*args, **kw))
+        assert not problems, problems
 
 
 @pytest.fixture(scope="module", autouse=True)

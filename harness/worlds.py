@@ -34,7 +34,9 @@ import numpy as np
 
 from harness.errors import SceneError
 
-GOALSET_CACHE_VERSION = 1
+# 2: the compiled IK (harness/world/ik.py), whose goal configurations differ from pinocchio's loop
+# in their last bits; a version-1 entry would mix the two in one cache
+GOALSET_CACHE_VERSION = 2
 MAX_REDRAWS = 25
 
 
@@ -161,11 +163,15 @@ def solve_goal_set(task: GoalSetTask) -> dict:
 
 
 def warm_up_goal_set(task: GoalSetTask) -> None:
-    """Once per worker: load the robot model and the IK and collision modules."""
+    """Once per worker: load the robot model and the IK and collision modules, and the IK kernel
+    (numba: loaded from its on-disk cache, ~0.1 s, or compiled into it, ~3 s, on a checkout's
+    first run), so that no goal set's time includes it."""
     import harness.world.goalset  # noqa: F401
+    from harness.world.ik import solve_ik
     from harness.world.robot import load_robot
 
-    load_robot(task.situation.robot)
+    robot = load_robot(task.situation.robot)
+    solve_ik(robot, np.eye(3), np.zeros(3), robot.nominal, max_iterations=1)
 
 
 

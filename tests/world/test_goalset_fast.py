@@ -1,6 +1,8 @@
-"""The fast goal-set construction gives exactly the goal sets of the plain reference (the code before
-issue 19's speed-ups, tests/world/goalset_reference.py): the same kept yaws, the same reasons for the
-dropped ones, bit-identical configurations. That is why the goal-set cache key did not change."""
+"""The fast goal-set construction gives the goal sets of the plain reference (the code before issue
+19's speed-ups, tests/world/goalset_reference.py): the same kept yaws, the same reasons for the
+dropped ones, the configurations to 1e-9 (the compiled IK rounds differently from pinocchio's:
+tests/world/ik_agreement.py). Bit for bit they were until the IK was compiled, which is why
+harness.worlds.GOALSET_CACHE_VERSION moved then and only then."""
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from harness.world.robot import load_robot
 from harness.world.situations import sample_situation
 from harness.worlds import _ik_seed
 from tests.world import goalset_reference as reference
+from tests.world.ik_agreement import goal_set_problems as _same
 
 
 @pytest.fixture(scope="module")
@@ -23,19 +26,6 @@ def _situations(robot):
     # train and test differ in every component (start, target range, clutter count and size)
     return suite.task.goal_set, [sample_situation(split, suite.splits[split], robot, i)
                                  for split in ("train", "test") for i in range(6)]
-
-
-def _same(a, b) -> list[str]:
-    problems = []
-    if a.dropped != b.dropped:
-        problems.append(f"dropped {a.dropped} != {b.dropped}")
-    if [g.yaw_index for g in a.goals] != [g.yaw_index for g in b.goals]:
-        problems.append("kept yaws differ")
-    elif not all(np.array_equal(g.q, h.q) for g, h in zip(a.goals, b.goals)):
-        problems.append("configurations differ")
-    if not np.array_equal(a.free, b.free):
-        problems.append("free differs")
-    return problems
 
 
 def test_same_goal_sets_as_reference(robot):
@@ -62,15 +52,15 @@ def test_same_reasons_with_few_restarts(robot):
         assert not _same(fast, ref), f"{s.situation_id}: {_same(fast, ref)}"
 
 
-def test_cache_key_unchanged(robot):
-    # the goal sets are bit for bit those of c91956e (above), so the goal-set cache entries written
-    # then stay valid and the key must not move: fig9_main train/0's key is the one it had then. A
-    # change that alters goal sets bumps harness.worlds.GOALSET_CACHE_VERSION (and this pin).
+def test_cache_key_pinned(robot):
+    # the key moves only with harness.worlds.GOALSET_CACHE_VERSION: version 2 since the compiled IK,
+    # whose configurations differ from pinocchio's in their last bits (cached goal sets of version 1
+    # would mix the two). A change that alters goal sets bumps the version (and this pin).
     from harness.worlds import _goalset_key
 
     suite = load_suite("scenarios/fig9_main.yaml")
     s = sample_situation("train", suite.splits["train"], robot, 0)
-    assert _goalset_key(s, suite.task.goal_set) == "ec67679626602d3f6b9ca012b6f862c48c06e4383e3f51f9c4fcdf983f614f12"
+    assert _goalset_key(s, suite.task.goal_set) == "5a6d1e4ef1da5afe4a14dc9ce261e198c9101306a952ca296e5332ab259d80e6"
 
 
 def test_grasp_poses_are_the_region_poses():
