@@ -67,20 +67,6 @@ def goal_radius(free: np.ndarray, yaw_index: np.ndarray) -> np.ndarray:
     return out
 
 
-def target_signed_distance(scene, points: np.ndarray) -> np.ndarray:
-    """Exact signed distance of points (..., 3) to the target cylinder alone."""
-    from harness.world.scene import cylinder_sdf
-
-    target = scene.target
-    pts = np.asarray(points, dtype=float)
-    d = cylinder_sdf(  # the distance alone: its gradient cost as much again and went unused
-        target.rotation[None], np.asarray(target.position, dtype=float)[None],
-        np.array([target.radius], dtype=float), np.array([0.5 * target.height]), pts.reshape(-1, 3),
-        gradient=False,
-    )
-    return d[0].reshape(pts.shape[:-1])
-
-
 class MinimalFeatures(Feature):
     """The six features of paper §3.1.1 (formulas in the module docstring).
 
@@ -153,10 +139,11 @@ class MinimalFeatures(Feature):
         G, T, n = lines.shape
         robot, scene = context.robot, context.scene
         radius = np.asarray(robot.chain.sphere_radius, dtype=float)
-        centres, sdf = sphere_distances(robot.chain, scene.arrays(include_target=False), lines.reshape(G * T, n))
+        centres, sdf, target_sdf = sphere_distances(robot.chain, scene.arrays(include_target=False),
+                                                    lines.reshape(G * T, n), target=scene.target)
         centres = centres.reshape(G, T, -1, 3)
         cost = obstacle_potential(sdf.reshape(G, T, -1) - radius, self.clearance)  # (G, T, S)
-        target_clearance_all = target_signed_distance(scene, centres) - radius     # (G, T, S)
+        target_clearance_all = target_sdf.reshape(G, T, -1) - radius                # (G, T, S)
         if self.include_target:
             weight = sphere_target_weights(robot, T, self.approach_fraction)         # (T, S)
             cost = cost + weight * obstacle_potential(target_clearance_all, self.clearance)

@@ -67,7 +67,7 @@ def sphere_centers_batch(chain, q: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def _kernel(q, parent, placement, axis, sphere_joint, sphere_offset,
-            box_R, box_c, box_h, cyl_R, cyl_c, cyl_r, cyl_hh, centres, sdf):
+            box_R, box_c, box_h, cyl_R, cyl_c, cyl_r, cyl_hh, tgt_R, tgt_c, tgt_r, tgt_hh, centres, sdf, target_sdf):
     N, n = q.shape
     S = sphere_joint.shape[0]
     Rw = np.empty((n, 3, 3))
@@ -87,32 +87,46 @@ def _kernel(q, parent, placement, axis, sphere_joint, sphere_offset,
             for b in range(cyl_r.shape[0]):
                 best = min(best, cylinder_sdf(cyl_R, cyl_c, cyl_r, cyl_hh, b, p0, p1, p2)[0])
             sdf[k, s] = best
+            best = np.inf
+            for b in range(tgt_r.shape[0]):
+                best = min(best, cylinder_sdf(tgt_R, tgt_c, tgt_r, tgt_hh, b, p0, p1, p2)[0])
+            target_sdf[k, s] = best
 
 
-def sphere_distances(chain, arrays, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def sphere_distances(chain, arrays, q: np.ndarray, target=None):
     """Sphere centres (N, S, 3) and the scene SDF at them (N, S) for configurations q (N, n).
 
     ``arrays`` is a :class:`harness.world.scene.SceneArrays` (``scene.arrays(include_target)``);
-    the SDF is the minimum over its primitives, +inf when it has none.
+    the SDF is the minimum over its primitives, +inf when it has none. With ``target`` (a
+    :class:`harness.world.scene.Cylinder`: the scene's bottle) the same pass also returns the
+    signed distance of the centres to it alone (N, S), as a third array: the minimal features'
+    target clearance, ~40,000 points per situation, in the loop that has each centre at hand
+    instead of a numpy pass over them all afterwards.
     """
     q = np.ascontiguousarray(q, dtype=float)
     N = q.shape[0]
     S = len(chain.sphere_radius)
     centres = np.empty((N, S, 3))
     sdf = np.empty((N, S))
+    target_sdf = np.empty((N, S))
     f = np.ascontiguousarray
 
     # the scene read-only, as the obstacle kernel and the collision check pass it: one numba type,
     # so the SDF helpers of harness.world.kernels compile once for all three callers
     r = lambda a, shape: read_only(np.reshape(a, shape))  # noqa: E731
+    if target is None:
+        tgt = (r(np.zeros((0, 3, 3)), (-1, 3, 3)), r(np.zeros((0, 3)), (-1, 3)), r(np.zeros(0), -1), r(np.zeros(0), -1))
+    else:
+        tgt = (r(target.rotation, (-1, 3, 3)), r(target.position, (-1, 3)), r([target.radius], -1),
+               r([0.5 * target.height], -1))
 
     _kernel(q, f(chain.parent, dtype=np.int64), f(chain.placement, dtype=float), f(chain.axis, dtype=float),
             f(chain.sphere_joint, dtype=np.int64), f(chain.sphere_offset, dtype=float),
             r(arrays.box_rotation, (-1, 3, 3)), r(arrays.box_position, (-1, 3)), r(arrays.box_half, (-1, 3)),
             r(arrays.cyl_rotation, (-1, 3, 3)), r(arrays.cyl_position, (-1, 3)),
-            r(arrays.cyl_radius, -1), r(arrays.cyl_half_height, -1),
-            centres, sdf)
-    return centres, sdf
+            r(arrays.cyl_radius, -1), r(arrays.cyl_half_height, -1), *tgt,
+            centres, sdf, target_sdf)
+    return (centres, sdf) if target is None else (centres, sdf, target_sdf)
 
 
 # the kinematics and SDFs compiled into the kernel: their file keys the cache too
