@@ -230,8 +230,10 @@ def main():  # console script entry point
     A thread still running, or an exit code that is not a number, gets the normal exit instead.
     """
     from harness.allocator import keep_freed_memory
+    from harness.collector import manage
 
     keep_freed_memory()  # the command's own process, as its workers (harness/allocator.py)
+    manage()  # its imports frozen out of the collector's scans between stages (harness/collector.py)
     try:
         cli(prog_name="harness")
         code = 0

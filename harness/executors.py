@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from harness.allocator import keep_freed_memory
+from harness.collector import freeze_imports, manage
 
 if TYPE_CHECKING:
     from typing_extensions import Self
@@ -300,6 +301,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
         _set_parent_death_signal()
     single_thread_environment()
     keep_freed_memory()  # before the imports and runs that allocate (harness/allocator.py)
+    manage()  # what the tasks import is frozen out of the collector's scans (harness/collector.py)
     conn.send_bytes(pickle.dumps(("ready", os.getpid())))
     warmed: set = set()
     signalled: set = set()  # (fn, warm-up) pairs this worker said "started" for
@@ -324,6 +326,7 @@ def _worker_main(conn, parent_death_signal: bool) -> None:
                 except (BrokenPipeError, OSError):
                     return
             result = _call(fn, item)
+            freeze_imports()  # after a task that imported (the first runs, the first fits): no-op else
         try:
             out = pickle.dumps(("result", task_id, result), protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:  # noqa: BLE001 - reported as the item's error

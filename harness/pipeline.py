@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from harness.collector import freeze_imports
 from harness.api import RUN_ERROR_STATUSES, GoalTable, learner_grid, learner_variants, optimizer_n_waypoints
 from harness.errors import EXIT_FAILED, EXIT_OK, BadInputError
 from harness.evaluation import BatchRunner
@@ -95,6 +96,7 @@ def run_suite(suite_path, out_dir=None, cache_dir=None, executor: str = "process
         stages[name] = round(now - clock[0], 2)
         clock[0] = now
         log.info("stage %s: %.1f s", name, stages[name])
+        freeze_imports()  # what the stage imported leaves the collector's scans (the harness command only)
 
     robot = load_robot(suite.robot)
     store = Store.open(cache)
