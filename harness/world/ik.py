@@ -182,6 +182,17 @@ def _log6(R, p, out):
     out[3], out[4], out[5] = w[0], w[1], w[2]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_skew(M, v0, v1, v2):
+    """pinocchio's ``addSkew(v, M)``: M += [v]×."""
+    M[0, 1] -= v2
+    M[0, 2] += v1
+    M[1, 0] += v2
+    M[1, 2] -= v0
+    M[2, 0] -= v1
+    M[2, 1] += v0
+
+
 @njit(cache=True, error_model="numpy")
 def _jlog6(R, p, J):
     """``Jlog6(M)`` of M = (R, p) into ``J`` (6,6): [[A, C·A], [0, A]], A = ``Jlog3``."""
@@ -201,13 +212,7 @@ def _jlog6(R, p, J):
         for k in range(3):
             A[i, k] = alpha * w[i] * w[k]
         A[i, i] += diag
-    h0, h1, h2 = 0.5 * w[0], 0.5 * w[1], 0.5 * w[2]
-    A[0, 1] -= h2
-    A[0, 2] += h1
-    A[1, 0] += h2
-    A[1, 2] -= h0
-    A[2, 0] -= h1
-    A[2, 1] += h0
+    _add_skew(A, 0.5 * w[0], 0.5 * w[1], 0.5 * w[2])
     t2 = t * t
     if t < _PREC3:
         beta = 1.0 / 12.0 + t2 / 720.0
@@ -227,13 +232,7 @@ def _jlog6(R, p, J):
         for k in range(3):
             C[i, k] = v * w[k] + beta * w[i] * p[k]
         C[i, i] += wTp * beta
-    g0, g1, g2 = 0.5 * p[0], 0.5 * p[1], 0.5 * p[2]
-    C[0, 1] -= g2
-    C[0, 2] += g1
-    C[1, 0] += g2
-    C[1, 2] -= g0
-    C[2, 0] -= g1
-    C[2, 1] += g0
+    _add_skew(C, 0.5 * p[0], 0.5 * p[1], 0.5 * p[2])
     for i in range(3):
         for k in range(3):
             J[i, k] = A[i, k]
