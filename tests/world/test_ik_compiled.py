@@ -86,6 +86,7 @@ def test_another_frame_agrees_with_pinocchio():
     robot = load_robot("panda")
     rng = np.random.default_rng(3)
     frame = "panda_link8"
+    solved = 0
     for _ in range(20):
         q_goal = rng.uniform(robot.lower, robot.upper)
         R, p = robot.frame_pose(q_goal, frame)
@@ -93,6 +94,8 @@ def test_another_frame_agrees_with_pinocchio():
         kw = {"frame": frame, "tol": 1e-6, "max_iterations": 80, "stall_window": 8}
         res = ik.solve_ik(robot, R, p, q0, **kw)
         assert not solve_problems(res, reference.solve_ik(robot, R, p, q0, **kw))
+        solved += res.success
+    assert solved >= 10  # the poses are reachable from nearby seeds: mostly successes (18 of 20 here)
 
 
 def test_the_result_is_a_fresh_array(ik_calls):
