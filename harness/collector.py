@@ -18,8 +18,9 @@ a reference cycle that was already garbage when frozen is never collected, and t
 after an import" keeps those to the few an import leaves behind.
 
 Only the harness's own processes take part (:func:`manage`: the ``harness`` command and its
-process-pool workers; the render process collects little, 0.2 s a run); a program that imports :mod:`harness` as a library,
-or calls ``run_suite`` from it, keeps its collector as it was, and so does a dask worker.
+process-pool workers; the render process collects little, 0.2 s a run); a program that imports
+:mod:`harness` as a library, or calls ``run_suite`` from it, keeps its collector as it was, and so
+does a dask worker.
 ``HARNESS_FREEZE_IMPORTS=0`` in the environment turns it off.
 """
 

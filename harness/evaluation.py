@@ -453,13 +453,12 @@ def _fit(learner: Any, train: GoalTable, what: str):
         raise
 
 
-def _predictions(learner: Any, test: GoalTable | _TestRows) -> pd.DataFrame | None:
+def _predictions(learner: Any, test: _TestRows) -> pd.DataFrame | None:
     """The test rows' actual and predicted final cost (``MethodResult.predictions``), one
     :func:`~harness.api.predict_cost` call per situation on its rows without outcomes."""
     if not predicts_cost(learner):
         return None
-    rows = test if isinstance(test, _TestRows) else _TestRows(test)
-    parts = [(s.situation_ids, s.yaw_index, s.cost, predict_cost(learner, s.offered)) for s in rows.situations()]
+    parts = [(s.situation_ids, s.yaw_index, s.cost, predict_cost(learner, s.offered)) for s in test.situations()]
     if not parts:
         return None
     sids, yaws, costs, predicted = (np.concatenate(column) for column in zip(*parts))

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from harness.world import kernels as _kernels
-from harness.world.kernels import cache_depends_on, forward_kinematics
+from harness.world.kernels import cache_depends_on, forward_kinematics, frame_pose
 
 _EPS = float(np.finfo(np.float64).eps)
 # pinocchio's TaylorSeriesExpansion<double>::precision<k>(): eps^(1/(k+1))
@@ -58,33 +58,23 @@ def solve_ik(robot, R_target: np.ndarray, p_target: np.ndarray, q0: np.ndarray, 
         Give up if the error has not shrunk by 1 % over this many iterations.
     """
     chain = robot.chain
-    joint, placement, ancestors = _frame_of(robot, frame)
+    joint, placement = _frame_of(robot, frame)
     q = np.empty(robot.n_dof)
     err, iterations, success = _solve(
         np.asarray(q0, dtype=np.float64), robot.lower, robot.upper, chain.parent, chain.placement, chain.axis,
-        joint, placement, ancestors, np.ascontiguousarray(R_target, dtype=np.float64),
+        joint, placement, np.ascontiguousarray(R_target, dtype=np.float64),
         np.ascontiguousarray(p_target, dtype=np.float64), float(tol), int(max_iterations), float(damping),
         float(max_step), int(stall_window), q)
     return IKResult(q, float(err), int(iterations), bool(success))
 
 
-def _frame_of(robot, frame: str | None) -> tuple[int, np.ndarray, np.ndarray]:
-    """The joint a frame is attached to (chain index), its placement in that joint's frame and
-    which joints move it; kept on the robot per frame name."""
-    cache = robot.__dict__.setdefault("_ik_frames", {})
-    hit = cache.get(frame)
-    if hit is None:
-        model = robot.model
-        fid = robot._grasp_fid if frame is None else model.getFrameId(frame)
-        f = model.frames[fid]
-        joint = int(f.parentJoint) - 1
-        ancestors = np.zeros(robot.n_dof, dtype=np.bool_)
-        j = joint
-        while j >= 0:
-            ancestors[j] = True
-            j = int(robot.chain.parent[j])
-        hit = cache[frame] = (joint, np.ascontiguousarray(f.placement.homogeneous, dtype=np.float64), ancestors)
-    return hit
+def _frame_of(robot, frame: str | None) -> tuple[int, np.ndarray]:
+    """The chain index of the joint ``frame`` is fixed to and its (4,4) placement in that joint's
+    frame: the chain's own for the grasp frame (every goal-set solve), else read from the model."""
+    if frame is None or frame == robot.grasp_frame:
+        return robot.chain.grasp_joint, robot.chain.grasp_placement
+    f = robot.model.frames[robot._frame_id(frame, robot.name)]
+    return int(f.parentJoint) - 1, np.ascontiguousarray(f.placement.homogeneous, dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -245,7 +235,7 @@ def _jlog6(R, p, J):
 # The damped least-squares loop
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def _solve(q0, lower, upper, parent, placement, axis, joint, fplacement, ancestors, Rd, pd, tol, max_iterations,
+def _solve(q0, lower, upper, parent, placement, axis, joint, fplacement, Rd, pd, tol, max_iterations,
            damping, max_step, stall_window, q):
     """The IK loop of :func:`solve_ik` from ``q0`` into ``q``; returns (error, iterations, success)."""
     n = q.shape[0]
@@ -273,12 +263,7 @@ def _solve(q0, lower, upper, parent, placement, axis, joint, fplacement, ancesto
     for it in range(max_iterations):
         forward_kinematics(q, parent, placement, axis, Rw, ow, zw, 0)
         # the frame's pose oMf = oMi · iMf, then fMd = oMf^-1 · oMdes
-        for i in range(3):
-            for k in range(3):
-                Rf[i, k] = Rw[joint, i, 0] * fplacement[0, k] + Rw[joint, i, 1] * fplacement[1, k] \
-                    + Rw[joint, i, 2] * fplacement[2, k]
-            pf[i] = Rw[joint, i, 0] * fplacement[0, 3] + Rw[joint, i, 1] * fplacement[1, 3] \
-                + Rw[joint, i, 2] * fplacement[2, 3] + ow[0, joint, i]
+        frame_pose(Rw, ow, 0, joint, fplacement, Rf, pf)
         for i in range(3):
             for k in range(3):
                 R[i, k] = Rf[0, i] * Rd[0, k] + Rf[1, i] * Rd[1, k] + Rf[2, i] * Rd[2, k]
@@ -298,17 +283,20 @@ def _solve(q0, lower, upper, parent, placement, axis, joint, fplacement, ancesto
         for i in range(3):
             pinv[i] = -(R[0, i] * p[0] + R[1, i] * p[1] + R[2, i] * p[2])
         _jlog6(Ri, pinv, Jl)
+        # the joints that move the frame are the chain from its joint down to the base (as in the
+        # optimizer's grasp_residual_jacobian); the others' columns are zero
         for k in range(n):
-            if not ancestors[k]:
-                for i in range(6):
-                    Jf[i, k] = 0.0
-                continue
+            for i in range(6):
+                Jf[i, k] = 0.0
+        k = joint
+        while k >= 0:
             z0, z1, z2 = zw[0, k, 0], zw[0, k, 1], zw[0, k, 2]
             r0, r1, r2 = pf[0] - ow[0, k, 0], pf[1] - ow[0, k, 1], pf[2] - ow[0, k, 2]
             v0, v1, v2 = z1 * r2 - z2 * r1, z2 * r0 - z0 * r2, z0 * r1 - z1 * r0
             for i in range(3):
                 Jf[i, k] = Rf[0, i] * v0 + Rf[1, i] * v1 + Rf[2, i] * v2
                 Jf[i + 3, k] = Rf[0, i] * z0 + Rf[1, i] * z1 + Rf[2, i] * z2
+            k = parent[k]
         for i in range(6):
             for k in range(n):
                 s = 0.0

@@ -16,6 +16,8 @@ live here once; :mod:`harness.world.scene` (vectorised numpy) and :mod:`harness.
   revolute chain (:class:`harness.world.robot.KinematicChain`):
   T_k = T_parent(k) · placement[k] · Rot(axis[k], q_k);
 - :func:`sphere_center` -- a body sphere's world centre from its joint's pose;
+- :func:`frame_pose` -- the world pose of a frame fixed to a joint (the grasp frame: the optimizer's
+  goal-set residual and the IK);
 - :func:`sincos` -- a joint angle's sine and cosine in one libm call (the values of ``np.sin``
   and ``np.cos``), for the kinematics loops LLVM vectorises.
 
@@ -320,3 +322,15 @@ def sphere_center(Rw, ow, t, j, offset, s):
     return (Rw[j, 0, 0] * offset[s, 0] + Rw[j, 0, 1] * offset[s, 1] + Rw[j, 0, 2] * offset[s, 2] + ow[t, j, 0],
             Rw[j, 1, 0] * offset[s, 0] + Rw[j, 1, 1] * offset[s, 1] + Rw[j, 1, 2] * offset[s, 2] + ow[t, j, 1],
             Rw[j, 2, 0] * offset[s, 0] + Rw[j, 2, 1] * offset[s, 1] + Rw[j, 2, 2] * offset[s, 2] + ow[t, j, 2])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def frame_pose(Rw, ow, t, j, placement, R, p):
+    """World rotation into ``R`` (3,3) and origin into ``p`` (3,) of a frame fixed to joint ``j``
+    (``j >= 0``) at ``placement`` (4,4) in that joint's frame: R = Rw[j] · placement[:3, :3],
+    p = Rw[j] · placement[:3, 3] + ow[t, j] (``Rw``/``ow`` as written by :func:`forward_kinematics`)."""
+    for i in range(3):
+        for k in range(3):
+            R[i, k] = Rw[j, i, 0] * placement[0, k] + Rw[j, i, 1] * placement[1, k] + Rw[j, i, 2] * placement[2, k]
+        p[i] = (Rw[j, i, 0] * placement[0, 3] + Rw[j, i, 1] * placement[1, 3]
+                + Rw[j, i, 2] * placement[2, 3] + ow[t, j, i])

@@ -27,7 +27,7 @@ from harness_plugins.optimizers.trajectory import smoothness_metric
 from numba import njit
 
 from harness.world import kernels as _kernels
-from harness.world.kernels import cache_depends_on, forward_kinematics
+from harness.world.kernels import cache_depends_on, forward_kinematics, frame_pose
 
 CONVERGED, MAX_ITERATIONS, DIVERGED = 0, 1, 2
 # |h| the loop must reach before it may declare convergence (Goal Set CHOMP's final projection
@@ -79,11 +79,7 @@ def grasp_residual_jacobian(q, parent, placement, axis, grasp_joint, grasp_place
     j = grasp_joint
     R = np.empty((3, 3))
     p = np.empty(3)
-    for i in range(3):
-        for k in range(3):
-            R[i, k] = Rw[j, i, 0] * grasp_placement[0, k] + Rw[j, i, 1] * grasp_placement[1, k] + Rw[j, i, 2] * grasp_placement[2, k]
-        p[i] = (Rw[j, i, 0] * grasp_placement[0, 3] + Rw[j, i, 1] * grasp_placement[1, 3]
-                + Rw[j, i, 2] * grasp_placement[2, 3] + Ow[0, j, i])
+    frame_pose(Rw, Ow, 0, j, grasp_placement, R, p)
     for i in range(3):
         h[i] = p[i] - center[i]
     h[3] = R[2, 2]

@@ -5,7 +5,7 @@ import pytest
 from numba import njit
 from scipy.spatial.transform import Rotation
 
-from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, sphere_center
+from harness.world.kernels import box_sdf, cylinder_sdf, forward_kinematics, frame_pose, sphere_center
 from harness.world.robot import load_robot
 from harness.world.scene import Box, Cylinder, Scene
 from harness.world.scene import box_sdf as box_sdf_reference
@@ -86,6 +86,32 @@ def test_forward_kinematics_matches_pinocchio(name):
                     np.ascontiguousarray(chain.sphere_offset, dtype=float), centres, origins)
     reference = np.stack([robot.sphere_centers(x) for x in q])
     np.testing.assert_allclose(centres, reference, atol=1e-12)
+
+
+@njit(cache=False)
+def _grasp_poses(q, parent, placement, axis, joint, frame_placement, R, p):
+    n = q.shape[1]
+    Rw = np.empty((n, 3, 3))
+    ow = np.empty((1, n, 3))
+    zw = np.empty((1, n, 3))
+    for t in range(q.shape[0]):
+        forward_kinematics(q[t], parent, placement, axis, Rw, ow, zw, 0)
+        frame_pose(Rw, ow, 0, joint, frame_placement, R[t], p[t])
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa"])
+def test_frame_pose_matches_pinocchio(name):
+    """The grasp frame's world pose from the chain (the optimizer's residual and the IK use it)."""
+    robot = load_robot(name)
+    chain = robot.chain
+    q = np.random.default_rng(11).uniform(robot.lower, robot.upper, size=(25, robot.n_dof))
+    R, p = np.empty((len(q), 3, 3)), np.empty((len(q), 3))
+    _grasp_poses(q, chain.parent.astype(np.int64), np.ascontiguousarray(chain.placement, dtype=float),
+                 np.ascontiguousarray(chain.axis, dtype=float), chain.grasp_joint, chain.grasp_placement, R, p)
+    for t, x in enumerate(q):
+        R_ref, p_ref = robot.frame_pose(x)
+        np.testing.assert_allclose(R[t], R_ref, atol=1e-12)
+        np.testing.assert_allclose(p[t], p_ref, atol=1e-12)
 
 
 def test_forward_kinematics_general_axes():
